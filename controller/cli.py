@@ -1,0 +1,139 @@
+"""The ``liptrack`` command: one console script, one subcommand per service or tool.
+
+Each subcommand parses its arguments into a :class:`~controller.config.Config`
+(or its own options) and calls the service's ``main(config)``; argument
+parsing never lives in ``main`` itself, so tests can call ``main`` directly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from dataclasses import replace
+
+from .config import Config, ConfigError, load_config
+
+log = logging.getLogger("liptrack")
+
+
+def setup_logging(verbose: int = 0) -> None:
+    level = logging.DEBUG if verbose > 1 else logging.INFO if verbose >= 0 else logging.WARNING
+    logging.basicConfig(
+        level=level,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+        datefmt="%H:%M:%S",
+        stream=sys.stderr,
+    )
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM (the services poll it)."""
+    stop = threading.Event()
+
+    def handler(signum: int, _frame: object) -> None:
+        log.info("signal %d: stopping", signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML config (default: config/liptrack.toml)")
+    p.add_argument("--robot", help="robot name: keys under liptrack/<robot>")
+    p.add_argument("--endpoint", metavar="LOCATOR", help="Zenoh meeting endpoint (default tcp/127.0.0.1:7447)")
+    p.add_argument(
+        "--connect", metavar="LOCATOR", action="append", default=[],
+        help="also connect to this Zenoh endpoint, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
+    )
+    p.add_argument("-v", "--verbose", action="count", default=0)
+    p.add_argument("-q", "--quiet", action="store_true")
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    cfg = load_config(args.config)
+    net = cfg.network
+    if args.robot:
+        net = replace(net, robot=args.robot)
+    if args.endpoint:
+        net = replace(net, endpoint=args.endpoint)
+    if args.connect:
+        net = replace(net, connect=net.connect + tuple(args.connect))
+    net.validate()
+    return replace(cfg, network=net)
+
+
+# ---------------------------------------------------------------- liptrack sim
+def _sim_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="run the robot emulator (MuJoCo) on Zenoh",
+                       description="Run the HRP-4C-class robot emulator, serving sensors and taking "
+                       "joint commands over Zenoh at a fixed 5 ms tick.")
+    add_common(p)
+    p.add_argument("--mode", choices=["lockstep", "realtime"], help="tick mode (default from config: lockstep)")
+    p.add_argument("--terrain", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
+    p.add_argument("--seed", type=int, help="sensor-noise seed")
+    p.add_argument("--noise", type=float, metavar="K", help="scale all sensor noise by K (0 = noiseless)")
+    p.add_argument("--watchdog", type=float, metavar="S", help="command watchdog, s (default 0.1)")
+    p.add_argument("--no-truth", action="store_true", help="do not publish ground truth")
+    p.set_defaults(func=_sim_run)
+
+
+def _sim_run(args: argparse.Namespace) -> int:
+    from simrobot.service import main
+
+    cfg = config_from_args(args)
+    s = cfg.sim
+    if args.mode:
+        s = replace(s, mode=args.mode)
+    if args.terrain:
+        s = replace(s, terrain=args.terrain)
+    if args.seed is not None:
+        s = replace(s, seed=args.seed)
+    if args.noise is not None:
+        s = replace(s, noise=s.noise.scaled(args.noise))
+    if args.watchdog is not None:
+        s = replace(s, watchdog_s=args.watchdog)
+    if args.no_truth:
+        s = replace(s, publish_truth=False)
+    s.validate()
+    return main(replace(cfg, sim=s), stop_on_signals())
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_sim_parser]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="liptrack",
+        description="liptrack: the walking stabilizer of Kajita et al. (IROS 2010) on an "
+        "HRP-4C-class humanoid in MuJoCo, over Zenoh.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for add in COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    setup_logging(-1 if getattr(args, "quiet", False) else getattr(args, "verbose", 0))
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as e:
+        print(f"liptrack: config error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""liptrack's configuration: frozen dataclasses, loaded once from TOML.
+
+The defaults here are the values of ``config/liptrack.toml`` (a test checks
+they agree), so every service works out of the box without a file.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+from .configload import ConfigError, check, load_toml
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG_FILE = REPO_ROOT / "config" / "liptrack.toml"
+CONFIG_ENV = "LIPTRACK_CONFIG"
+CONNECT_ENV = "LIPTRACK_CONNECT"
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Zenoh network settings shared by every service."""
+
+    robot: str = "hrp4c_like"
+    """Robot name: keys live under ``liptrack/<robot>``."""
+    endpoint: str = "tcp/127.0.0.1:7447"
+    """The meeting point: every service tries to listen here (the first one
+    started owns it) and connects to it (the others)."""
+    connect: tuple[str, ...] = ()
+    """Extra endpoints to connect to, e.g. a router on another host."""
+    listen: tuple[str, ...] = ()
+    """Extra endpoints to listen on (loopback only unless you add one)."""
+    lowlatency: bool = False
+    """Zenoh's low-latency transport (must be the same on every service)."""
+    zenoh_config: str | None = None
+    """A Zenoh JSON5 config file applied before the settings above, or None."""
+
+    def validate(self) -> None:
+        check("/" not in self.robot and bool(self.robot), "robot", "must be a non-empty key chunk")
+        for e in (self.endpoint, *self.connect, *self.listen):
+            check("/" in e, "endpoint", f"{e!r} is not a Zenoh locator like tcp/127.0.0.1:7447")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Sensor noise (standard deviations) and constant biases, SI units."""
+
+    encoder_std_rad: float = 2e-4
+    gyro_std_rad_s: float = 0.005
+    gyro_bias_rad_s: tuple[float, float, float] = (0.002, -0.001, 0.0015)
+    accel_std_m_s2: float = 0.05
+    accel_bias_m_s2: tuple[float, float, float] = (0.02, -0.02, 0.0)
+    force_std_n: float = 1.0
+    torque_std_nm: float = 0.1
+    force_bias_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    torque_bias_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def validate(self) -> None:
+        for name in ("encoder_std_rad", "gyro_std_rad_s", "accel_std_m_s2", "force_std_n", "torque_std_nm"):
+            check(getattr(self, name) >= 0.0, name, "must be >= 0")
+
+    def scaled(self, k: float) -> NoiseConfig:
+        """All standard deviations and biases times ``k`` (0 = noiseless)."""
+        return NoiseConfig(
+            encoder_std_rad=self.encoder_std_rad * k,
+            gyro_std_rad_s=self.gyro_std_rad_s * k,
+            gyro_bias_rad_s=tuple(b * k for b in self.gyro_bias_rad_s),  # type: ignore[arg-type]
+            accel_std_m_s2=self.accel_std_m_s2 * k,
+            accel_bias_m_s2=tuple(b * k for b in self.accel_bias_m_s2),  # type: ignore[arg-type]
+            force_std_n=self.force_std_n * k,
+            torque_std_nm=self.torque_std_nm * k,
+            force_bias_n=tuple(b * k for b in self.force_bias_n),  # type: ignore[arg-type]
+            torque_bias_nm=tuple(b * k for b in self.torque_bias_nm),  # type: ignore[arg-type]
+        )
+
+
+@dataclass(frozen=True)
+class PushConfig:
+    """A push on the pelvis: force (N, world frame) from ``at_s`` for ``duration_s``."""
+
+    at_s: float
+    force_n: tuple[float, float, float]
+    duration_s: float = 0.1
+
+    def validate(self) -> None:
+        check(self.at_s >= 0.0, "at_s", "must be >= 0")
+        check(self.duration_s > 0.0, "duration_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The robot emulator."""
+
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    model: str | None = None
+    """Path of the scene MJCF; None = the bundled hrp4c_like scene."""
+    dt: float = 0.005
+    """Control tick, s."""
+    substeps: int = 5
+    """Physics steps per tick (timestep = dt / substeps)."""
+    terrain: str = "flat"
+    """``flat``, ``slope:DEG`` (uphill along +x) or ``rough:AMPLITUDE_M:SEED``."""
+    slope_start_m: float = 0.6
+    """Where a slope starts along +x, m (the robot starts at x = 0)."""
+    seed: int = 0
+    """Seed of the sensor noise."""
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    watchdog_s: float = 0.1
+    """No command for this long (wall clock in realtime) -> servos hold."""
+    republish_s: float = 0.05
+    """Lockstep: while waiting for a command, republish the sensors this often (s)."""
+    status_period_s: float = 0.1
+    publish_truth: bool = True
+    pushes: tuple[PushConfig, ...] = ()
+
+    def validate(self) -> None:
+        check(0.0005 <= self.dt <= 0.05, "dt", "must be in [0.0005, 0.05] s")
+        check(1 <= self.substeps <= 50, "substeps", "must be in [1, 50]")
+        check(0.0002 <= self.dt / self.substeps <= 0.0025, "substeps", "dt/substeps must be 0.2 to 2.5 ms")
+        check(self.watchdog_s > 0.0, "watchdog_s", "must be > 0")
+        check(self.republish_s > 0.0, "republish_s", "must be > 0")
+        from simrobot.terrain import parse_terrain  # local: no import cycle
+
+        try:
+            parse_terrain(self.terrain)
+        except ValueError as e:
+            raise ConfigError(f"terrain: {e}") from None
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything, as in ``config/liptrack.toml``."""
+
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load the configuration.
+
+    ``path`` if given, else ``$LIPTRACK_CONFIG``, else ``config/liptrack.toml``
+    of this checkout if present, else the built-in defaults. ``$LIPTRACK_CONNECT``
+    (comma-separated locators) adds endpoints to ``network.connect``.
+    """
+    if path is None:
+        path = os.environ.get(CONFIG_ENV) or (DEFAULT_CONFIG_FILE if DEFAULT_CONFIG_FILE.exists() else None)
+    cfg = load_toml(path, Config) if path is not None else Config()
+    extra = os.environ.get(CONNECT_ENV)
+    if extra:
+        eps = tuple(e.strip() for e in extra.split(",") if e.strip())
+        cfg = replace(cfg, network=replace(cfg.network, connect=cfg.network.connect + eps))
+    return cfg

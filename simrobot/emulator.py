@@ -1,0 +1,263 @@
+"""The emulator core: MuJoCo state <-> wire messages, servos, pushes, terrain.
+
+No networking here: :mod:`simrobot.service` moves these messages over Zenoh.
+One :meth:`Emulator.step` advances one control tick (``dt`` seconds) in
+``substeps`` physics steps, with the last joint references held by MuJoCo's
+position servos (PD with torque limits, see the model's actuators).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from controller import wire
+from controller.config import SimConfig
+
+from . import constants as C
+from .model import load_model
+from .terrain import Terrain, parse_terrain
+
+
+class PhysicsError(RuntimeError):
+    """MuJoCo reported an instability (it would silently reset the state)."""
+
+
+@dataclass
+class Push:
+    """A force (N, world frame) on the pelvis over [t_start, t_end) robot time (s)."""
+
+    t_start: float
+    t_end: float
+    force: np.ndarray
+
+
+class Emulator:
+    """One simulated robot.
+
+    Attributes ``tick`` (ticks since reset) and ``reset_count`` tag every
+    message. ``q_ref`` holds the joint references the servos track.
+    """
+
+    def __init__(self, cfg: SimConfig) -> None:
+        self.cfg = cfg
+        self.dt = cfg.dt
+        self.substeps = cfg.substeps
+        self.reset_count = 0
+        self.physics_warnings = 0
+        self._terrain: Terrain | None = None
+        self.model: mujoco.MjModel
+        self.data: mujoco.MjData
+        self.reset(terrain=cfg.terrain, seed=cfg.seed)
+
+    # ------------------------------------------------------------------ setup
+    def _build(self, terrain: Terrain) -> None:
+        m = load_model(terrain, self.cfg.model, self.cfg.slope_start_m)
+        m.opt.timestep = self.dt / self.substeps
+        self.model = m
+        self.data = mujoco.MjData(m)
+        self._terrain = terrain
+        names = wire.JOINT_NAMES
+        self.qadr = np.array([m.joint(n).qposadr[0] for n in names])
+        self.vadr = np.array([m.joint(n).dofadr[0] for n in names])
+        self.act = np.array([m.actuator(n).id for n in names])
+        self.ctrl_lo = m.actuator_ctrlrange[self.act, 0].copy()
+        self.ctrl_hi = m.actuator_ctrlrange[self.act, 1].copy()
+
+        def sensor_slice(name: str) -> slice:
+            s = m.sensor(name)
+            return slice(s.adr[0], s.adr[0] + s.dim[0])
+
+        self.s_gyro = sensor_slice(C.GYRO_SENSOR)
+        self.s_accel = sensor_slice(C.ACCEL_SENSOR)
+        self.s_force = {s: sensor_slice(C.FORCE_SENSORS[s]) for s in C.SIDES}
+        self.s_torque = {s: sensor_slice(C.TORQUE_SENSORS[s]) for s in C.SIDES}
+        self.pelvis = m.body(C.ROOT_BODY).id
+        self.floor = m.geom(C.FLOOR_GEOM).id
+        self.sole_geom = {s: m.geom(C.SOLE_GEOMS[s]).id for s in C.SIDES}
+        self.sole_site = {s: m.site(C.SOLE_SITES[s]).id for s in C.SIDES}
+        self.key_stand = m.key(C.STAND_KEYFRAME).id
+        self._cf = np.zeros(6)
+
+    @property
+    def terrain(self) -> Terrain:
+        assert self._terrain is not None
+        return self._terrain
+
+    def reset(self, terrain: str | None = None, seed: int | None = None) -> None:
+        """Back to the ``stand`` keyframe; rebuild the model if the terrain changes."""
+        t = parse_terrain(terrain) if terrain is not None else self.terrain
+        if self._terrain != t:
+            self._build(t)
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, self.key_stand)
+        # Stand on the terrain at the start (flat patch for rough, level start for slope).
+        mujoco.mj_forward(m, d)
+        self.q_ref = d.ctrl[self.act].copy()
+        self.tick = 0
+        self.reset_count += 1
+        self.pushes: list[Push] = []
+        self.rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
+        n = self.cfg.noise
+        self.gyro_bias = np.asarray(n.gyro_bias_rad_s)
+        self.accel_bias = np.asarray(n.accel_bias_m_s2)
+        self.force_bias = np.asarray(n.force_bias_n)
+        self.torque_bias = np.asarray(n.torque_bias_nm)
+        self.step_time_total = 0.0
+        for p in self.cfg.pushes:
+            self.schedule_push(np.asarray(p.force_n, float), p.duration_s, p.at_s)
+
+    # --------------------------------------------------------------- commands
+    def set_command(self, q_ref: list[float] | np.ndarray) -> None:
+        """Joint references (rad, JOINT_NAMES order), clipped to the joint ranges."""
+        q = np.asarray(q_ref, dtype=float)
+        if q.shape != (wire.NUM_JOINTS,) or not np.all(np.isfinite(q)):
+            raise ValueError("q_ref must be 29 finite numbers")
+        np.clip(q, self.ctrl_lo, self.ctrl_hi, out=self.q_ref)
+
+    def schedule_push(self, force: np.ndarray, duration_s: float, at_s: float | None = None) -> Push:
+        """Push the pelvis with ``force`` (N, world) for ``duration_s`` from robot
+        time ``at_s`` (default: the next tick)."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise ValueError("force must be 3 finite numbers (N)")
+        if not (np.isfinite(duration_s) and 0.0 < duration_s <= 5.0):
+            raise ValueError("duration_s must be in (0, 5] s")
+        t0 = self.tick * self.dt if at_s is None else float(at_s)
+        p = Push(t0, t0 + duration_s, f)
+        self.pushes.append(p)
+        return p
+
+    def push_force(self, t: float) -> np.ndarray:
+        f = np.zeros(3)
+        for p in self.pushes:
+            if p.t_start <= t + 1e-9 < p.t_end:
+                f += p.force
+        return f
+
+    # ------------------------------------------------------------------ step
+    def step(self) -> None:
+        """Advance one control tick. Raises PhysicsError on a MuJoCo instability."""
+        m, d = self.model, self.data
+        d.ctrl[self.act] = self.q_ref
+        t0 = time.perf_counter()
+        h = m.opt.timestep
+        for i in range(self.substeps):
+            t = self.tick * self.dt + i * h
+            if self.pushes:
+                d.xfrc_applied[self.pelvis, :3] = self.push_force(t)
+            mujoco.mj_step(m, d)
+        if self.pushes:
+            d.xfrc_applied[self.pelvis, :3] = 0.0
+            tend = (self.tick + 1) * self.dt
+            self.pushes = [p for p in self.pushes if p.t_end > tend + 1e-9]
+        self.step_time_total += time.perf_counter() - t0
+        self.tick += 1
+        w = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        if w or not np.all(np.isfinite(d.qacc)):
+            d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
+            self.physics_warnings += 1
+            raise PhysicsError(f"MuJoCo BADQACC at tick {self.tick}: the simulation diverged")
+
+    # ---------------------------------------------------------------- sensing
+    def sensors(self) -> wire.Sensors:
+        """The robot's sensors now, with the configured noise and biases."""
+        d, n, rng = self.data, self.cfg.noise, self.rng
+        nj = wire.NUM_JOINTS
+        q = d.qpos[self.qadr]
+        dq = d.qvel[self.vadr]
+        if n.encoder_std_rad > 0:
+            q = q + rng.normal(0.0, n.encoder_std_rad, nj)
+            dq = dq + rng.normal(0.0, n.encoder_std_rad * 1.41421356 / self.dt, nj)
+        sd = d.sensordata
+        gyro = sd[self.s_gyro] + self.gyro_bias
+        accel = sd[self.s_accel] + self.accel_bias
+        if n.gyro_std_rad_s > 0:
+            gyro = gyro + rng.normal(0.0, n.gyro_std_rad_s, 3)
+        if n.accel_std_m_s2 > 0:
+            accel = accel + rng.normal(0.0, n.accel_std_m_s2, 3)
+        ft = {}
+        for s in C.SIDES:
+            # MuJoCo gives the force on the child (sole) by the parent; the
+            # wire carries the wrench on the ankle by the sole: the opposite.
+            f = -sd[self.s_force[s]] + self.force_bias
+            tq = -sd[self.s_torque[s]] + self.torque_bias
+            if n.force_std_n > 0:
+                f = f + rng.normal(0.0, n.force_std_n, 3)
+            if n.torque_std_nm > 0:
+                tq = tq + rng.normal(0.0, n.torque_std_nm, 3)
+            ft[s] = np.concatenate((f, tq)).tolist()
+        return wire.Sensors(
+            tick=self.tick,
+            t=self.tick * self.dt,
+            q=q.tolist(),
+            dq=dq.tolist(),
+            gyro=gyro.tolist(),
+            accel=accel.tolist(),
+            ft_r=ft["r"],
+            ft_l=ft["l"],
+            reset_count=self.reset_count,
+        )
+
+    def truth(self) -> wire.Truth:
+        """Ground truth for logs and evaluation (never for the controller)."""
+        m, d = self.model, self.data
+        grf = np.zeros(3)
+        fz_sum = 0.0
+        cop_num = np.zeros(2)
+        contact = {"r": False, "l": False}
+        sole_of = {g: s for s, g in self.sole_geom.items()}
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if self.floor not in (c.geom1, c.geom2):
+                continue
+            mujoco.mj_contactForce(m, d, i, self._cf)
+            # contact frame -> world; the force acts on geom2 by geom1
+            frame = c.frame.reshape(3, 3)
+            f_world = frame.T @ self._cf[:3]
+            if c.geom1 != self.floor:  # floor is geom2: reaction on the robot flips
+                f_world = -f_world
+            other = c.geom2 if c.geom1 == self.floor else c.geom1
+            s = sole_of.get(other)
+            if s is not None:
+                contact[s] = True
+            grf += f_world
+            if f_world[2] > 0:
+                fz_sum += f_world[2]
+                cop_num += f_world[2] * c.pos[:2]
+        cop = (cop_num / fz_sum).tolist() if fz_sum > 1e-6 else None
+        com = d.subtree_com[0]
+        # subtree linear velocity of the root = CoM velocity (needs mj_subtreeVel)
+        mujoco.mj_subtreeVel(m, d)
+        com_vel = d.subtree_linvel[0]
+        quat = np.empty(4)
+        sole = {}
+        for s in C.SIDES:
+            mujoco.mju_mat2Quat(quat, d.site_xmat[self.sole_site[s]])
+            sole[s] = (d.site_xpos[self.sole_site[s]].tolist(), quat.tolist())
+        return wire.Truth(
+            tick=self.tick,
+            t=self.tick * self.dt,
+            base_pos=d.qpos[0:3].tolist(),
+            base_quat=d.qpos[3:7].tolist(),
+            base_linvel=d.qvel[0:3].tolist(),
+            base_angvel=d.qvel[3:6].tolist(),
+            com=com.tolist(),
+            com_vel=com_vel.tolist(),
+            cop=cop,
+            grf=grf.tolist(),
+            contact_r=contact["r"],
+            contact_l=contact["l"],
+            sole_pos_r=sole["r"][0],
+            sole_quat_r=sole["r"][1],
+            sole_pos_l=sole["l"][0],
+            sole_quat_l=sole["l"][1],
+            push=self.push_force(self.tick * self.dt).tolist(),
+            reset_count=self.reset_count,
+        )
+
+    def mean_step_time(self) -> float:
+        return self.step_time_total / max(self.tick, 1)

@@ -1,0 +1,295 @@
+"""The emulator service: serves the robot interface over Zenoh at a fixed tick.
+
+``main(cfg, stop)`` runs until ``stop`` is set (the CLI sets it on SIGINT or
+SIGTERM). Loop shape: publish sensors(k) -> wait for command(k) (lockstep) or
+for the tick's deadline (realtime) -> step the physics one tick -> k+1.
+
+Lockstep: tick k+1 is simulated only once the command answering sensors(k)
+has arrived: deterministic and as fast as both processes allow. While waiting,
+the sensors are republished every ``republish_s`` so a controller that starts
+late (or lost a message) picks up.
+
+Realtime: ticks on absolute wall-clock deadlines (``next += dt``). A command
+that has not arrived by the deadline is counted late and the previous one is
+reused. After ``watchdog_s`` without any fresh command the servos hold the last
+posture and the status says ``watchdog``.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+
+import zenoh
+
+from controller import wire
+from controller.config import Config
+from controller.net import Latest, open_session
+
+from .emulator import Emulator, PhysicsError
+from .terrain import parse_terrain
+
+log = logging.getLogger("simrobot")
+
+
+class SimService:
+    """The emulator plus its Zenoh endpoints. Use :func:`main` to run it."""
+
+    def __init__(self, cfg: Config, session: zenoh.Session) -> None:
+        self.cfg = cfg
+        self.scfg = cfg.sim
+        self.keys = wire.Keys(cfg.network.robot)
+        self.session = session
+        self.emu = Emulator(cfg.sim)
+        self.wake = threading.Event()
+        self.cmd_in = Latest(self.wake.set)
+        self.requests: queue.SimpleQueue[zenoh.Query] = queue.SimpleQueue()
+        k = self.keys
+        lockstep = self.scfg.mode == "lockstep"
+        cc = zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+        self.pub_sensors = session.declare_publisher(k.sensors, express=True, congestion_control=cc)
+        self.pub_truth = session.declare_publisher(k.truth, express=True, congestion_control=cc)
+        self.pub_status = session.declare_publisher(k.sim_status)
+        self.pub_events = session.declare_publisher(k.sim_events)
+        self.sub_cmd = session.declare_subscriber(k.command, self.cmd_in)
+        self.queryable = session.declare_queryable(k.sim_control, self._on_query)
+        self.token = session.liveliness().declare_token(k.alive_sim)
+        # counters
+        self.ticks_total = 0
+        self.late = 0
+        self.stale = 0
+        self.bad = 0
+        self.watchdog_trips = 0
+        self.state = "waiting"
+        self.last_cmd_wall = time.monotonic()
+        self._last_status = 0.0
+        self._sensor_bytes = b""
+
+    # ------------------------------------------------------------ callbacks
+    def _on_query(self, query: zenoh.Query) -> None:
+        self.requests.put(query)
+        self.wake.set()
+
+    # -------------------------------------------------------------- helpers
+    def status(self) -> wire.SimStatus:
+        e = self.emu
+        return wire.SimStatus(
+            tick=e.tick,
+            t=e.tick * e.dt,
+            mode=self.scfg.mode,
+            state=self.state,  # type: ignore[arg-type]
+            terrain=e.terrain.spec,
+            dt=e.dt,
+            substeps=e.substeps,
+            ticks_total=self.ticks_total,
+            late_commands=self.late,
+            stale_commands=self.stale,
+            bad_messages=self.bad,
+            watchdog_trips=self.watchdog_trips,
+            reset_count=e.reset_count,
+            step_time_s=e.mean_step_time(),
+        )
+
+    def event(self, kind: str, message: str, **data: object) -> None:
+        e = self.emu
+        log.info("%s: %s", kind, message)
+        ev = wire.Event(source="sim", kind=kind, message=message, tick=e.tick, t=e.tick * e.dt, data=dict(data))
+        self.pub_events.put(wire.encode(ev))
+
+    def publish_sensors(self) -> None:
+        self._sensor_bytes = wire.encode(self.emu.sensors())
+        self.pub_sensors.put(self._sensor_bytes)
+        if self.scfg.publish_truth:
+            self.pub_truth.put(wire.encode(self.emu.truth()))
+
+    def maybe_status(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or now - self._last_status >= self.scfg.status_period_s:
+            self._last_status = now
+            self.pub_status.put(wire.encode(self.status()))
+
+    def set_state(self, state: str) -> None:
+        if state != self.state:
+            prev, self.state = self.state, state
+            if state == "watchdog":
+                self.watchdog_trips += 1
+                self.event("watchdog", f"no command for {self.scfg.watchdog_s:.3f} s: servos hold the last posture")
+            elif prev == "watchdog":
+                self.event("watchdog_clear", "commands resumed")
+            self.maybe_status(force=True)
+
+    def take_command(self) -> wire.Command | None:
+        """The latest command if it is valid and answers the current tick."""
+        p = self.cmd_in.take()
+        if p is None:
+            return None
+        try:
+            cmd = wire.decode(p, wire.Command)
+        except wire.WireError as e:
+            self.bad += 1
+            log.debug("bad command: %s", e)
+            return None
+        e = self.emu
+        if cmd.reset_count != e.reset_count or cmd.tick != e.tick:
+            self.stale += 1
+            return None
+        return cmd
+
+    def handle_requests(self) -> bool:
+        """Serve pending control queries; True if the robot was reset."""
+        did_reset = False
+        while True:
+            try:
+                query = self.requests.get_nowait()
+            except queue.Empty:
+                return did_reset
+            try:
+                reply, reset = self._serve(query)
+                did_reset |= reset
+                query.reply(self.keys.sim_control, wire.encode(reply))
+            except Exception as ex:  # never let a request kill the loop
+                log.exception("control request failed")
+                try:
+                    query.reply(self.keys.sim_control, wire.encode(wire.SimControlReply(ok=False, error=str(ex))))
+                except Exception:
+                    pass
+            finally:
+                query.drop()
+
+    def _serve(self, query: zenoh.Query) -> tuple[wire.SimControlReply, bool]:
+        payload = query.payload.to_bytes() if query.payload is not None else b'{"op":"status"}'
+        try:
+            req = wire.decode(payload, wire.SimControlRequest)
+        except wire.WireError as e:
+            self.bad += 1
+            return wire.SimControlReply(ok=False, error=str(e)), False
+        e = self.emu
+        if req.op == "status":
+            return wire.SimControlReply(ok=True, status=self.status()), False
+        if req.op == "push":
+            if req.force is None or req.duration_s is None:
+                return wire.SimControlReply(ok=False, error="push needs force [N] and duration_s"), False
+            try:
+                p = e.schedule_push(req.force, req.duration_s, req.at_s)
+            except ValueError as ex:
+                return wire.SimControlReply(ok=False, error=str(ex)), False
+            self.event("push", f"push {req.force} N for {req.duration_s} s at t={p.t_start:.3f} s",
+                       force=list(req.force), duration_s=req.duration_s, at_s=p.t_start)
+            return wire.SimControlReply(ok=True, status=self.status()), False
+        if req.op in ("reset", "terrain"):
+            terrain = req.terrain
+            if req.op == "terrain" and terrain is None:
+                return wire.SimControlReply(ok=False, error="terrain needs a terrain spec"), False
+            if terrain is not None:
+                try:
+                    parse_terrain(terrain)
+                except ValueError as ex:
+                    return wire.SimControlReply(ok=False, error=str(ex)), False
+            e.reset(terrain=terrain, seed=req.seed)
+            self.event("reset", f"robot reset (terrain {e.terrain.spec})", terrain=e.terrain.spec,
+                       reset_count=e.reset_count)
+            self.state = "waiting"
+            self.last_cmd_wall = time.monotonic()
+            return wire.SimControlReply(ok=True, status=self.status()), True
+        return wire.SimControlReply(ok=False, error=f"unknown op {req.op}"), False
+
+    def step(self) -> bool:
+        """Step one tick; False if the physics diverged (then the robot is reset)."""
+        try:
+            self.emu.step()
+            self.ticks_total += 1
+            return True
+        except PhysicsError as ex:
+            self.event("physics_error", str(ex))
+            self.emu.reset()
+            return False
+
+    # ----------------------------------------------------------------- loops
+    def run_lockstep(self, stop: threading.Event) -> None:
+        self.publish_sensors()
+        self.maybe_status(force=True)
+        last_pub = time.monotonic()
+        while not stop.is_set():
+            self.wake.wait(timeout=self.scfg.republish_s)
+            self.wake.clear()
+            if self.handle_requests():
+                self.publish_sensors()
+                last_pub = time.monotonic()
+                continue
+            cmd = self.take_command()
+            now = time.monotonic()
+            if cmd is None:
+                if now - last_pub >= self.scfg.republish_s:
+                    self.pub_sensors.put(self._sensor_bytes)  # same tick, same bytes
+                    last_pub = now
+                if now - self.last_cmd_wall > self.scfg.watchdog_s:
+                    self.set_state("waiting")
+                self.maybe_status()
+                continue
+            self.last_cmd_wall = now
+            self.set_state("running")
+            self.emu.set_command(cmd.q_ref)
+            self.step()
+            self.publish_sensors()
+            last_pub = time.monotonic()
+            self.maybe_status()
+
+    def run_realtime(self, stop: threading.Event) -> None:
+        dt = self.emu.dt
+        self.last_cmd_wall = time.monotonic()
+        next_t = time.perf_counter()
+        self.state = "waiting"
+        while not stop.is_set():
+            if self.handle_requests():
+                self.last_cmd_wall = time.monotonic()
+            self.publish_sensors()
+            next_t += dt
+            delay = next_t - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -dt:
+                # overloaded: skip the missed deadlines instead of bursting
+                missed = int(-delay // dt)
+                next_t += missed * dt
+            cmd = self.take_command()
+            now = time.monotonic()
+            if cmd is not None:
+                self.last_cmd_wall = now
+                self.emu.set_command(cmd.q_ref)
+                self.set_state("running")
+            elif self.state == "running":
+                self.late += 1  # reuse the previous command this tick
+                if now - self.last_cmd_wall > self.scfg.watchdog_s:
+                    self.set_state("watchdog")
+            self.step()
+            self.maybe_status()
+
+    def close(self) -> None:
+        for h in (self.token, self.queryable, self.sub_cmd):
+            try:
+                h.undeclare()
+            except Exception:
+                pass
+
+
+def main(cfg: Config, stop: threading.Event | None = None) -> int:
+    """Run the emulator until ``stop`` is set. Returns a process exit code."""
+    stop = stop or threading.Event()
+    with open_session(cfg.network) as session:
+        svc = SimService(cfg, session)
+        log.info(
+            "emulator up: robot %s, mode %s, terrain %s, dt %.4f s x %d substeps, keys %s",
+            cfg.network.robot, cfg.sim.mode, svc.emu.terrain.spec, cfg.sim.dt, cfg.sim.substeps, svc.keys.ns,
+        )
+        try:
+            if cfg.sim.mode == "lockstep":
+                svc.run_lockstep(stop)
+            else:
+                svc.run_realtime(stop)
+        finally:
+            svc.maybe_status(force=True)
+            svc.close()
+    log.info("emulator stopped after %d ticks", svc.ticks_total)
+    return 0
