@@ -104,7 +104,63 @@ def _sim_run(args: argparse.Namespace) -> int:
     return main(replace(cfg, sim=s), stop_on_signals())
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_sim_parser]
+# -------------------------------------------------------------- liptrack gains
+def _gains_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "gains",
+        help="LIPM tracking gains K by pole placement (eqs. 25-27)",
+        description="Compute the state feedback K = [k1, k2, k3] of eq. (26) that places the poles of "
+        "A - B K (eq. 27) for the LIPM with ZMP delay (eq. 25). 'omega' stands for -omega_c = "
+        "-sqrt(g/z_c), the pendulum's stable pole.",
+    )
+    p.add_argument("--zc", type=float, default=0.87, help="CoM height z_c, m (default 0.87)")
+    p.add_argument("--tp", type=float, default=0.05, help="ZMP delay T_p, s (default 0.05)")
+    p.add_argument("--poles", default="-13,-3,omega", help="three poles, e.g. -13,-3,omega or -3+2j,-3-2j,-10")
+    p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_gains_run)
+
+
+def _gains_run(args: argparse.Namespace) -> int:
+    import json
+    import math
+
+    from .lipm import omega
+    from .tracking import GainError, closed_loop_poles, parse_poles, tracking_gains
+
+    try:
+        if not (math.isfinite(args.zc) and args.zc > 0):
+            raise GainError(f"--zc must be a positive number of metres, got {args.zc}")
+        if not (math.isfinite(args.tp) and args.tp > 0):
+            raise GainError(f"--tp must be a positive number of seconds, got {args.tp}")
+        poles = parse_poles(args.poles, args.zc, args.g)
+        K = tracking_gains(args.zc, args.tp, poles, args.g)
+    except GainError as e:
+        print(f"liptrack gains: {e}", file=sys.stderr)
+        return 2
+    cl = closed_loop_poles(K, args.zc, args.tp, args.g)
+
+    def cj(z: complex) -> float | list[float]:
+        return float(z.real) if abs(z.imag) < 1e-12 else [float(z.real), float(z.imag)]
+
+    out = {
+        "K": [float(k) for k in K],
+        "poles": [cj(p) for p in poles],
+        "closed_loop_poles": [cj(p) for p in cl],
+        "omega_c": omega(args.zc, args.g),
+        "z_c": args.zc,
+        "T_p": args.tp,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"z_c = {args.zc} m, T_p = {args.tp} s, omega_c = {out['omega_c']:.4f} rad/s")
+        print("poles: " + ", ".join(str(p) for p in out["poles"]))
+        print(f"K = [{K[0]:.6g}, {K[1]:.6g}, {K[2]:.6g}]")
+    return 0
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_sim_parser, _gains_parser]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -119,9 +175,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """Let ``--poles -13,-3,omega`` through argparse (a value starting with '-')."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+VALUE_OPTIONS = {"--poles", "--push", "--terrain", "--k"}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

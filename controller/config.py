@@ -47,7 +47,7 @@ class NetworkConfig:
 class NoiseConfig:
     """Sensor noise (standard deviations) and constant biases, SI units."""
 
-    encoder_std_rad: float = 2e-4
+    encoder_std_rad: float = 2e-5
     gyro_std_rad_s: float = 0.005
     gyro_bias_rad_s: tuple[float, float, float] = (0.002, -0.001, 0.0015)
     accel_std_m_s2: float = 0.05
@@ -111,6 +111,9 @@ class SimConfig:
     """No command for this long (wall clock in realtime) -> servos hold."""
     republish_s: float = 0.05
     """Lockstep: while waiting for a command, republish the sensors this often (s)."""
+    settle_s: float = 1.0
+    """After a reset, simulate this long holding the stand posture before tick 0,
+    so the robot starts at rest on the floor (s)."""
     status_period_s: float = 0.1
     publish_truth: bool = True
     pushes: tuple[PushConfig, ...] = ()

@@ -19,7 +19,7 @@ STAND_KEYFRAME = "stand"
 FLOOR_GEOM = "floor"
 
 IMU_SITE = "imu"
-CHEST_SITE = "chest"
+CHEST_SITE = "chest_site"
 GYRO_SENSOR = "imu_gyro"
 ACCEL_SENSOR = "imu_accel"
 IMU_QUAT_SENSOR = "imu_quat"  # ground truth only, never on the sensor topic

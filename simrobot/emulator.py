@@ -94,9 +94,13 @@ class Emulator:
             self._build(t)
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, self.key_stand)
-        # Stand on the terrain at the start (flat patch for rough, level start for slope).
-        mujoco.mj_forward(m, d)
         self.q_ref = d.ctrl[self.act].copy()
+        # Let the robot settle on the floor holding the stand posture, so that
+        # tick 0 is a state at rest (the keyframe is kinematic, not an equilibrium).
+        for _ in range(int(round(self.cfg.settle_s / m.opt.timestep))):
+            mujoco.mj_step(m, d)
+        d.time = 0.0
+        mujoco.mj_forward(m, d)
         self.tick = 0
         self.reset_count += 1
         self.pushes: list[Push] = []

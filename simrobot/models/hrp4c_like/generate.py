@@ -38,6 +38,10 @@ SHOULDER_Y = 0.17
 UPPER_ARM = 0.27
 FOREARM = 0.23
 
+# Foot rubber bush (per foot, about the sensor point): N m/rad and N m s/rad
+BUSH_STIFFNESS = 3000.0
+BUSH_DAMPING = 40.0
+
 # ---- Walking posture of the stand keyframe ---------------------------------
 STAND_KNEE = 0.62  # rad of knee flexion, chosen so that the CoM is at z_c ~ 0.87 m
 
@@ -107,15 +111,15 @@ def deg(x: float) -> float:
 
 LEG = dict(armature=0.08, friction=0.3, damping=0.5)
 JOINTS: dict[str, J] = {
-    "hip_yaw": J(deg(-45), deg(45), 60, 1000, 20, **LEG),
-    "hip_roll_r": J(deg(-30), deg(25), 150, 2000, 40, **LEG),
-    "hip_pitch": J(deg(-110), deg(30), 150, 2000, 40, **LEG),
-    "knee": J(deg(0), deg(140), 200, 2000, 40, **LEG),
-    "ankle_pitch": J(deg(-60), deg(45), 120, 1500, 30, armature=0.05, friction=0.3, damping=0.5),
-    "ankle_roll_r": J(deg(-25), deg(25), 80, 1500, 30, armature=0.05, friction=0.3, damping=0.5),
-    "waist_yaw": J(deg(-45), deg(45), 80, 800, 16, armature=0.05, friction=0.2, damping=0.3),
-    "waist_pitch": J(deg(-20), deg(45), 100, 1000, 20, armature=0.05, friction=0.2, damping=0.3),
-    "waist_roll": J(deg(-20), deg(20), 100, 1000, 20, armature=0.05, friction=0.2, damping=0.3),
+    "hip_yaw": J(deg(-45), deg(45), 80, 3000, 60, **LEG),
+    "hip_roll_r": J(deg(-30), deg(25), 150, 6000, 120, **LEG),
+    "hip_pitch": J(deg(-110), deg(30), 150, 6000, 120, **LEG),
+    "knee": J(deg(0), deg(140), 200, 6000, 120, **LEG),
+    "ankle_pitch": J(deg(-60), deg(45), 120, 4000, 80, armature=0.05, friction=0.3, damping=0.5),
+    "ankle_roll_r": J(deg(-25), deg(25), 80, 4000, 80, armature=0.05, friction=0.3, damping=0.5),
+    "waist_yaw": J(deg(-45), deg(45), 80, 2000, 40, armature=0.05, friction=0.2, damping=0.3),
+    "waist_pitch": J(deg(-20), deg(45), 100, 3000, 60, armature=0.05, friction=0.2, damping=0.3),
+    "waist_roll": J(deg(-20), deg(20), 100, 3000, 60, armature=0.05, friction=0.2, damping=0.3),
     "neck_yaw": J(deg(-60), deg(60), 10, 60, 1.5, armature=0.01, friction=0.05, damping=0.1),
     "neck_pitch": J(deg(-30), deg(40), 10, 60, 1.5, armature=0.01, friction=0.05, damping=0.1),
     "shoulder_pitch": J(deg(-180), deg(60), 40, 300, 6, armature=0.02, friction=0.1, damping=0.2),
@@ -207,6 +211,14 @@ def leg(x: Xml, side: str) -> None:
     # interaction between it (and everything below it) and the foot.
     x.open(f'<body name="{s}_sole_link" pos="0 0 {ft_z:.4f}">')
     x.add(SOLE_LINK.inertial())
+    # Rubber bush between the sensor and the sole (as in HRP-2/HRP-4C feet): a
+    # passive, unactuated and unsensed roll/pitch compliance. The controller's
+    # kinematics treats it as rigid, as on the real robot.
+    for jn, axis in (("bush_pitch", "0 1 0"), ("bush_roll", "1 0 0")):
+        x.add(
+            f'<joint name="{s}_{jn}" axis="{axis}" range="-0.15 0.15" stiffness="{BUSH_STIFFNESS}" '
+            f'damping="{BUSH_DAMPING}" armature="0.002"/>'
+        )
     zb = -FT_ABOVE_SOLE  # sole bottom in this body's frame
     x.add(f'<site name="{s}_ft" pos="0 0 0" size="0.01" rgba="1 0.5 0 1"/>')
     x.add(f'<site name="{s}_sole" pos="0 0 {zb:.4f}" size="0.01" rgba="0 1 0 1"/>')
@@ -298,7 +310,7 @@ def build() -> tuple[str, list[tuple[str, J]]]:
     x.open('<body name="chest">')
     x.add(CHEST.inertial())
     x.joint("waist_roll", "1 0 0", JOINTS["waist_roll"])
-    x.add('<site name="chest" pos="0 0 0.15" size="0.01" rgba="0 0 1 1"/>')
+    x.add('<site name="chest_site" pos="0 0 0.15" size="0.01" rgba="0 0 1 1"/>')
     x.add('<geom class="visual" type="box" pos="0 0 0.16" size="0.09 0.14 0.14"/>')
     x.add('<geom class="collision" type="box" pos="0 0 0.16" size="0.09 0.14 0.14"/>')
     x.open(f'<body name="neck_link" pos="0 0 {NECK_ABOVE_WAIST}">')

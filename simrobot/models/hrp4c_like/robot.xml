@@ -48,6 +48,8 @@
                   <geom class="visual" type="box" size="0.04 0.035 0.02" pos="0 0 -0.01" rgba="0.3 0.3 0.35 1"/>
                   <body name="r_sole_link" pos="0 0 -0.0300">
                     <inertial pos="0.02 0 -0.03" mass="0.45" diaginertia="0.00046875 0.00183 0.0022687"/>
+                    <joint name="r_bush_pitch" axis="0 1 0" range="-0.15 0.15" stiffness="3000.0" damping="40.0" armature="0.002"/>
+                    <joint name="r_bush_roll" axis="1 0 0" range="-0.15 0.15" stiffness="3000.0" damping="40.0" armature="0.002"/>
                     <site name="r_ft" pos="0 0 0" size="0.01" rgba="1 0.5 0 1"/>
                     <site name="r_sole" pos="0 0 -0.0400" size="0.01" rgba="0 1 0 1"/>
                     <geom name="r_sole_geom" class="sole" type="box" pos="0.02 0 -0.0300" size="0.11 0.055 0.01"/>
@@ -85,6 +87,8 @@
                   <geom class="visual" type="box" size="0.04 0.035 0.02" pos="0 0 -0.01" rgba="0.3 0.3 0.35 1"/>
                   <body name="l_sole_link" pos="0 0 -0.0300">
                     <inertial pos="0.02 0 -0.03" mass="0.45" diaginertia="0.00046875 0.00183 0.0022687"/>
+                    <joint name="l_bush_pitch" axis="0 1 0" range="-0.15 0.15" stiffness="3000.0" damping="40.0" armature="0.002"/>
+                    <joint name="l_bush_roll" axis="1 0 0" range="-0.15 0.15" stiffness="3000.0" damping="40.0" armature="0.002"/>
                     <site name="l_ft" pos="0 0 0" size="0.01" rgba="1 0.5 0 1"/>
                     <site name="l_sole" pos="0 0 -0.0400" size="0.01" rgba="0 1 0 1"/>
                     <geom name="l_sole_geom" class="sole" type="box" pos="0.02 0 -0.0300" size="0.11 0.055 0.01"/>
@@ -105,7 +109,7 @@
           <body name="chest">
             <inertial pos="0 0 0.17" mass="12.2" diaginertia="0.17121 0.13217 0.12037"/>
             <joint name="waist_roll" axis="1 0 0" range="-0.3491 0.3491" armature="0.05" frictionloss="0.2" damping="0.3"/>
-            <site name="chest" pos="0 0 0.15" size="0.01" rgba="0 0 1 1"/>
+            <site name="chest_site" pos="0 0 0.15" size="0.01" rgba="0 0 1 1"/>
             <geom class="visual" type="box" pos="0 0 0.16" size="0.09 0.14 0.14"/>
             <geom class="collision" type="box" pos="0 0 0.16" size="0.09 0.14 0.14"/>
             <body name="neck_link" pos="0 0 0.33">
@@ -186,21 +190,21 @@
     </body>
   </worldbody>
   <actuator>
-    <position name="r_hip_yaw" joint="r_hip_yaw" kp="1000" kv="20" forcerange="-60 60" ctrlrange="-0.7854 0.7854"/>
-    <position name="r_hip_roll" joint="r_hip_roll" kp="2000" kv="40" forcerange="-150 150" ctrlrange="-0.5236 0.4363"/>
-    <position name="r_hip_pitch" joint="r_hip_pitch" kp="2000" kv="40" forcerange="-150 150" ctrlrange="-1.9199 0.5236"/>
-    <position name="r_knee" joint="r_knee" kp="2000" kv="40" forcerange="-200 200" ctrlrange="0.0000 2.4435"/>
-    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="1500" kv="30" forcerange="-120 120" ctrlrange="-1.0472 0.7854"/>
-    <position name="r_ankle_roll" joint="r_ankle_roll" kp="1500" kv="30" forcerange="-80 80" ctrlrange="-0.4363 0.4363"/>
-    <position name="l_hip_yaw" joint="l_hip_yaw" kp="1000" kv="20" forcerange="-60 60" ctrlrange="-0.7854 0.7854"/>
-    <position name="l_hip_roll" joint="l_hip_roll" kp="2000" kv="40" forcerange="-150 150" ctrlrange="-0.4363 0.5236"/>
-    <position name="l_hip_pitch" joint="l_hip_pitch" kp="2000" kv="40" forcerange="-150 150" ctrlrange="-1.9199 0.5236"/>
-    <position name="l_knee" joint="l_knee" kp="2000" kv="40" forcerange="-200 200" ctrlrange="0.0000 2.4435"/>
-    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="1500" kv="30" forcerange="-120 120" ctrlrange="-1.0472 0.7854"/>
-    <position name="l_ankle_roll" joint="l_ankle_roll" kp="1500" kv="30" forcerange="-80 80" ctrlrange="-0.4363 0.4363"/>
-    <position name="waist_yaw" joint="waist_yaw" kp="800" kv="16" forcerange="-80 80" ctrlrange="-0.7854 0.7854"/>
-    <position name="waist_pitch" joint="waist_pitch" kp="1000" kv="20" forcerange="-100 100" ctrlrange="-0.3491 0.7854"/>
-    <position name="waist_roll" joint="waist_roll" kp="1000" kv="20" forcerange="-100 100" ctrlrange="-0.3491 0.3491"/>
+    <position name="r_hip_yaw" joint="r_hip_yaw" kp="3000" kv="60" forcerange="-80 80" ctrlrange="-0.7854 0.7854"/>
+    <position name="r_hip_roll" joint="r_hip_roll" kp="6000" kv="120" forcerange="-150 150" ctrlrange="-0.5236 0.4363"/>
+    <position name="r_hip_pitch" joint="r_hip_pitch" kp="6000" kv="120" forcerange="-150 150" ctrlrange="-1.9199 0.5236"/>
+    <position name="r_knee" joint="r_knee" kp="6000" kv="120" forcerange="-200 200" ctrlrange="0.0000 2.4435"/>
+    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="4000" kv="80" forcerange="-120 120" ctrlrange="-1.0472 0.7854"/>
+    <position name="r_ankle_roll" joint="r_ankle_roll" kp="4000" kv="80" forcerange="-80 80" ctrlrange="-0.4363 0.4363"/>
+    <position name="l_hip_yaw" joint="l_hip_yaw" kp="3000" kv="60" forcerange="-80 80" ctrlrange="-0.7854 0.7854"/>
+    <position name="l_hip_roll" joint="l_hip_roll" kp="6000" kv="120" forcerange="-150 150" ctrlrange="-0.4363 0.5236"/>
+    <position name="l_hip_pitch" joint="l_hip_pitch" kp="6000" kv="120" forcerange="-150 150" ctrlrange="-1.9199 0.5236"/>
+    <position name="l_knee" joint="l_knee" kp="6000" kv="120" forcerange="-200 200" ctrlrange="0.0000 2.4435"/>
+    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="4000" kv="80" forcerange="-120 120" ctrlrange="-1.0472 0.7854"/>
+    <position name="l_ankle_roll" joint="l_ankle_roll" kp="4000" kv="80" forcerange="-80 80" ctrlrange="-0.4363 0.4363"/>
+    <position name="waist_yaw" joint="waist_yaw" kp="2000" kv="40" forcerange="-80 80" ctrlrange="-0.7854 0.7854"/>
+    <position name="waist_pitch" joint="waist_pitch" kp="3000" kv="60" forcerange="-100 100" ctrlrange="-0.3491 0.7854"/>
+    <position name="waist_roll" joint="waist_roll" kp="3000" kv="60" forcerange="-100 100" ctrlrange="-0.3491 0.3491"/>
     <position name="neck_yaw" joint="neck_yaw" kp="60" kv="1.5" forcerange="-10 10" ctrlrange="-1.0472 1.0472"/>
     <position name="neck_pitch" joint="neck_pitch" kp="60" kv="1.5" forcerange="-10 10" ctrlrange="-0.5236 0.6981"/>
     <position name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="300" kv="6" forcerange="-40 40" ctrlrange="-3.1416 1.0472"/>
@@ -226,6 +230,6 @@
     <torque name="l_ft_torque" site="l_ft"/>
   </sensor>
   <keyframe>
-    <key name="stand" qpos="4.94049e-17 0 0.873774 1 0 0 0 0 0 -0.31 0.62 -0.31 0 0 0 -0.31 0.62 -0.31 0 0 0 0 0 0 0.1 -0.12 0 -0.5 0 0 0.1 0.12 0 -0.5 0 0" ctrl="0 0 -0.31 0.62 -0.31 0 0 0 -0.31 0.62 -0.31 0 0 0 0 0 0 0.1 -0.12 0 -0.5 0 0 0.1 0.12 0 -0.5 0 0"/>
+    <key name="stand" qpos="4.94049e-17 0 0.873774 1 0 0 0 0 0 -0.31 0.62 -0.31 0 0 0 0 0 -0.31 0.62 -0.31 0 0 0 0 0 0 0 0 0.1 -0.12 0 -0.5 0 0 0.1 0.12 0 -0.5 0 0" ctrl="0 0 -0.31 0.62 -0.31 0 0 0 -0.31 0.62 -0.31 0 0 0 0 0 0 0.1 -0.12 0 -0.5 0 0 0.1 0.12 0 -0.5 0 0"/>
   </keyframe>
 </mujoco>

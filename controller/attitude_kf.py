@@ -1,0 +1,132 @@
+"""Pelvis attitude estimation from the IMU: an error-state Kalman filter.
+
+The servo layer of the paper (Section II-C) estimates the body posture from
+rate gyros and G-sensors with a Kalman filter. This one estimates the
+rotation pelvis-to-world R and the gyro bias b:
+
+* predict with the gyro: R <- R exp([w - b]x dt);
+* correct with the accelerometer's direction, which at rest is the "up"
+  vector in the pelvis frame, R^T e_z. The measurement noise grows with
+  |(|a| - g)| so impacts and accelerations of walking are trusted less, and an
+  optional expected linear acceleration (world frame) can be subtracted.
+
+Roll and pitch are observable; yaw is not (it follows the gyro and drifts
+with the z bias), which the controller tolerates: it only uses yaw relative to
+the feet, through the kinematics.
+
+Error state: [dtheta (pelvis frame, rad), db (rad/s)], R_true = R exp([dtheta]x).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rotations import exp_so3, rpy, rpy_of, skew
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class AttitudeParams:
+    gyro_noise: float = 1e-3
+    """Gyro angle random walk, rad/sqrt(s) (noise density of the rate)."""
+    bias_walk: float = 2e-4
+    """Gyro bias random walk, rad/s per sqrt(s)."""
+    accel_dir_noise: float = 0.2
+    """Std of the accelerometer's direction at rest, rad (walking accelerations
+    count as noise here)."""
+    accel_dyn_gain: float = 4.0
+    """Extra direction std per unit of | |a|/g - 1 |, rad."""
+    init_angle_std: float = 0.2
+    init_bias_std: float = 0.01
+
+
+@dataclass(frozen=True)
+class AttitudeState:
+    rot: np.ndarray
+    """Pelvis-to-world rotation estimate (3x3)."""
+    bias: np.ndarray
+    """Gyro bias estimate (3,), rad/s."""
+    cov: np.ndarray
+    """Error covariance (6x6)."""
+
+    def rpy(self) -> tuple[float, float, float]:
+        return rpy_of(self.rot)
+
+
+def attitude_init(accel: np.ndarray, params: AttitudeParams, yaw: float = 0.0) -> AttitudeState:
+    """Initial estimate from one accelerometer reading (roll, pitch from gravity)."""
+    a = np.asarray(accel, dtype=float)
+    n = np.linalg.norm(a)
+    if not 0.7 * G < n < 1.3 * G:
+        roll = pitch = 0.0  # not at rest (e.g. free fall): start level, the filter converges
+    else:
+        roll = math.atan2(a[1], a[2])
+        pitch = math.atan2(-a[0], math.hypot(a[1], a[2]))
+    P = np.diag([params.init_angle_std**2] * 3 + [params.init_bias_std**2] * 3)
+    return AttitudeState(rpy(roll, pitch, yaw), np.zeros(3), P)
+
+
+def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: AttitudeParams) -> AttitudeState:
+    """Propagate over ``dt`` s with the gyro reading (rad/s, pelvis frame)."""
+    w = np.asarray(gyro, dtype=float) - state.bias
+    dR = exp_so3(w * dt)
+    R = state.rot @ dR
+    F = np.eye(6)
+    F[:3, :3] = dR.T
+    F[:3, 3:] = -np.eye(3) * dt
+    Q = np.zeros((6, 6))
+    Q[:3, :3] = np.eye(3) * (params.gyro_noise**2 * dt)
+    Q[3:, 3:] = np.eye(3) * (params.bias_walk**2 * dt)
+    P = F @ state.cov @ F.T + Q
+    return AttitudeState(R, state.bias, P)
+
+
+def attitude_update(
+    state: AttitudeState,
+    accel: np.ndarray,
+    params: AttitudeParams,
+    lin_acc_world: np.ndarray | None = None,
+) -> AttitudeState:
+    """Correct with the accelerometer (specific force, m/s^2, pelvis frame).
+
+    ``lin_acc_world``: the pelvis' expected linear acceleration (m/s^2) if known.
+    """
+    a = np.asarray(accel, dtype=float)
+    na = float(np.linalg.norm(a))
+    if na < 0.2 * G or na > 3.0 * G:
+        return state  # free fall or a hard impact: no information on "up"
+    up_world = np.array([0.0, 0.0, G])
+    if lin_acc_world is not None:
+        up_world = up_world + np.asarray(lin_acc_world, dtype=float)
+    R = state.rot
+    h = R.T @ (up_world / np.linalg.norm(up_world))
+    y = a / na
+    H = np.zeros((3, 6))
+    H[:, :3] = skew(h)
+    sigma = params.accel_dir_noise + params.accel_dyn_gain * abs(na / G - 1.0)
+    S = H @ state.cov @ H.T + np.eye(3) * sigma**2
+    K = state.cov @ H.T @ np.linalg.solve(S, np.eye(3))
+    dx = K @ (y - h)
+    R_new = R @ exp_so3(dx[:3])
+    # re-orthonormalise
+    u, _, vt = np.linalg.svd(R_new)
+    R_new = u @ vt
+    IKH = np.eye(6) - K @ H
+    P = IKH @ state.cov @ IKH.T + K @ (np.eye(3) * sigma**2) @ K.T
+    return AttitudeState(R_new, state.bias + dx[3:], 0.5 * (P + P.T))
+
+
+def attitude_step(
+    state: AttitudeState,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    dt: float,
+    params: AttitudeParams,
+    lin_acc_world: np.ndarray | None = None,
+) -> AttitudeState:
+    """Predict then correct: one control tick."""
+    return attitude_update(attitude_predict(state, gyro, dt, params), accel, params, lin_acc_world)

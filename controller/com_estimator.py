@@ -1,0 +1,76 @@
+"""CoM position and velocity in the ground frame: a steady-state Kalman filter
+on the linear inverted pendulum (eq. 23).
+
+Per horizontal axis, state [c, c'] with c'' = omega^2 (c - p): predicted with
+the measured ZMP p, corrected with the kinematic CoM (forward kinematics of
+the encoders and the estimated pelvis attitude, relative to the support
+foot). The gain is the steady-state Kalman gain of that model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+
+
+@dataclass(frozen=True)
+class ComEstimatorParams:
+    z_c: float = 0.87
+    g: float = 9.81
+    dt: float = 0.005
+    meas_std_m: float = 0.002
+    """Kinematic CoM measurement noise, m."""
+    accel_std: float = 1.5
+    """Unmodelled CoM acceleration (process noise), m/s^2."""
+
+
+class ComEstimator:
+    """Discrete model matrices and gain; the state is passed in and out."""
+
+    def __init__(self, params: ComEstimatorParams) -> None:
+        self.params = params
+        w2 = params.g / params.z_c
+        dt = params.dt
+        Ac = np.array([[0.0, 1.0], [w2, 0.0]])
+        Bc = np.array([[0.0], [-w2]])
+        M = np.zeros((3, 3))
+        M[:2, :2] = Ac
+        M[:2, 2:] = Bc
+        E = expm(M * dt)
+        self.Ad = E[:2, :2]
+        self.Bd = E[:2, 2]
+        C = np.array([[1.0, 0.0]])
+        G_ = np.array([[0.5 * dt * dt], [dt]])
+        Q = G_ @ G_.T * params.accel_std**2
+        R = np.array([[params.meas_std_m**2]])
+        P = solve_discrete_are(self.Ad.T, C.T, Q, R)
+        self.L = (P @ C.T @ np.linalg.inv(C @ P @ C.T + R)).reshape(2)
+
+    def step(self, state: np.ndarray, c_meas: np.ndarray, p_meas: np.ndarray | None) -> np.ndarray:
+        """One tick. ``state``: (2, 2) array, rows [position, velocity], columns
+        (x, y), m and m/s. ``c_meas``: kinematic CoM (x, y); ``p_meas``: measured
+        ZMP (x, y) or None (no contact: ballistic, use c as the ZMP)."""
+        p = np.asarray(p_meas if p_meas is not None else state[0], dtype=float)
+        pred = self.Ad @ state + np.outer(self.Bd, p)
+        innov = np.asarray(c_meas, dtype=float)[:2] - pred[0]
+        return pred + np.outer(self.L, innov)
+
+    @staticmethod
+    def init(c_meas: np.ndarray) -> np.ndarray:
+        s = np.zeros((2, 2))
+        s[0] = np.asarray(c_meas, dtype=float)[:2]
+        return s
+
+
+def reframe(state: np.ndarray, origin_new_in_old: np.ndarray, yaw_new_in_old: float) -> np.ndarray:
+    """Express a (2, 2) [position; velocity] state given in an old ground frame
+    in a new one placed at ``origin_new_in_old`` turned by ``yaw_new_in_old``."""
+    c, s = math.cos(yaw_new_in_old), math.sin(yaw_new_in_old)
+    Rt = np.array([[c, s], [-s, c]])
+    out = np.empty_like(state)
+    out[0] = Rt @ (state[0] - np.asarray(origin_new_in_old)[:2])
+    out[1] = Rt @ state[1]
+    return out

@@ -1,0 +1,103 @@
+"""Planar convex-polygon geometry for support polygons (numpy only).
+
+Polygons are (N, 2) arrays of vertices in counter-clockwise order, in metres.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def rectangle(center: np.ndarray, yaw: float, x_range: tuple[float, float], y_range: tuple[float, float]) -> np.ndarray:
+    """The CCW corners of a rectangle [x_range] x [y_range] in a frame at
+    ``center`` (x, y) turned by ``yaw`` (rad)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = np.array(
+        [[x_range[0], y_range[0]], [x_range[1], y_range[0]], [x_range[1], y_range[1]], [x_range[0], y_range[1]]]
+    )
+    R = np.array([[c, -s], [s, c]])
+    return corners @ R.T + np.asarray(center, dtype=float)[:2]
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (CCW, no collinear points) of (N, 2) points: Andrew's monotone chain."""
+    pts = np.unique(np.asarray(points, dtype=float).round(12), axis=0)
+    if len(pts) <= 2:
+        return pts
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+
+    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[np.ndarray] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list[np.ndarray] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def signed_distance(poly: np.ndarray, p: np.ndarray) -> float:
+    """Distance from ``p`` to the polygon's boundary: negative inside, positive outside."""
+    d = math.sqrt(_closest(poly, p)[1])
+    return -d if contains(poly, p) else d
+
+
+def contains(poly: np.ndarray, p: np.ndarray, margin: float = 0.0) -> bool:
+    """True if ``p`` is inside the CCW convex polygon (or within ``margin`` m outside)."""
+    n = len(poly)
+    x, y = float(p[0]), float(p[1])
+    for i in range(n):
+        ax, ay = poly[i]
+        bx, by = poly[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        cr = ex * (y - ay) - ey * (x - ax)
+        if cr < 0:
+            L = math.hypot(ex, ey)
+            if L == 0 or -cr / L > margin:
+                return False
+    return True
+
+
+def closest_point(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The point of the polygon (boundary or inside) closest to ``p``."""
+    if contains(poly, p):
+        return np.asarray(p[:2], dtype=float).copy()
+    return _closest(poly, p)[0]
+
+
+def _closest(poly: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+    best = None
+    best_d2 = math.inf
+    n = len(poly)
+    px, py = float(p[0]), float(p[1])
+    for i in range(n):
+        a = poly[i]
+        b = poly[(i + 1) % n]
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        L2 = ex * ex + ey * ey
+        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((px - a[0]) * ex + (py - a[1]) * ey) / L2))
+        cx, cy = a[0] + t * ex, a[1] + t * ey
+        d2 = (px - cx) ** 2 + (py - cy) ** 2
+        if d2 < best_d2:
+            best_d2 = d2
+            best = (cx, cy)
+    assert best is not None
+    return np.array(best), best_d2
+
+
+def project_on_line(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
+    """Foot of the perpendicular from ``p`` on line ab, and its parameter t
+    (0 at a, 1 at b; unclipped)."""
+    a = np.asarray(a, dtype=float)[:2]
+    e = np.asarray(b, dtype=float)[:2] - a
+    L2 = float(e @ e)
+    t = 0.0 if L2 == 0 else float((np.asarray(p, dtype=float)[:2] - a) @ e) / L2
+    return a + t * e, t

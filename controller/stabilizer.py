@@ -1,0 +1,368 @@
+"""The tick pipeline: the paper's three layers around a walking pattern (Figs. 2, 3, 10).
+
+``Stabilizer.cycle(sensors, ref)`` runs one 5 ms tick, in order:
+
+1. servo layer / estimation: pelvis attitude (Kalman filter) from the IMU;
+   forward kinematics of the encoders under that attitude; foot wrenches
+   (sole weight removed) and the measured ZMP; the ground frame (Fig. 8) of
+   the measured and of the reference feet; CoM and CoM velocity in it;
+2. CoM/ZMP layer: LIPM tracking, eq. (26), gives the modified ZMP p^d*;
+3. posture/force layer: ZMP distributor (4)-(13), foot torque damping
+   (14)-(17), foot force difference with the pelvis roll (18), (21), chest
+   posture (1)-(3): all modify the pattern's reference frames (Fig. 3);
+4. inverse kinematics of the modified frames to joint angles.
+
+It only sees the robot's sensors (encoders, pelvis IMU, ankle F/T), never
+simulator truth. State is explicit in :class:`StabilizerState`; the class has
+no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .attitude_kf import AttitudeParams, AttitudeState, attitude_init, attitude_predict, attitude_update
+from .chest_posture import ChestParams, ChestState, chest_posture_step, modified_chest_rotation
+from .com_estimator import ComEstimator, ComEstimatorParams, reframe
+from .foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step, modified_foot_rotation
+from .force_difference import ForceDiffParams, force_difference_step, modified_pelvis_rotation, pelvis_roll
+from .geometry import closest_point, contains, convex_hull, rectangle, signed_distance
+from .ground_frame import GroundFrame, ground_frame, relative
+from .kinematics import Frames, Kinematics
+from .lipm import omega
+from .rotations import rpy_of
+from .tracking import parse_poles, step_response_control, tracking_control, tracking_gains
+from .zmp_distributor import distribute
+from .zmp_measure import FootSensorGeometry, sole_wrench, zmp_of_wrenches
+
+SOLE_X = (-0.09, 0.13)
+SOLE_Y = (-0.055, 0.055)
+SUPPORTS = ("double", "right", "left")
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Every gain and time constant of the stabilizer (SI units)."""
+
+    poles: tuple[float, float, float] = (-13.0, -3.0, -3.357955)
+    """Closed-loop poles of eq. (27), 1/s (the paper: -13, -3, -omega_c)."""
+    t_p: float = 0.05
+    """ZMP delay T_p of eq. (22), s."""
+    z_c: float = 0.87
+    """CoM height of eq. (23), m."""
+    k_c: float = 5.0
+    """Chest posture gain k_C, 1/s (eqs. 1-2)."""
+    t_c: float = 2.0
+    """Chest posture time constant T_C, s."""
+    foot_d_roll: float = 150.0
+    """Foot torque damping D about the sole's x axis, N m / (rad/s) (eq. 16)."""
+    foot_d_pitch: float = 150.0
+    """Foot torque damping D about the sole's y axis, N m / (rad/s) (eq. 17)."""
+    foot_t_roll: float = 0.5
+    foot_t_pitch: float = 0.5
+    force_d: float = 10000.0
+    """Force difference damping D, N / (m/s) (eq. 18)."""
+    force_t: float = 1.0
+    """Force difference time constant T, s."""
+    stabilizer: bool = True
+    """False: play the pattern open loop."""
+    law: str = "tracking"
+    """CoM/ZMP law: ``tracking`` (eq. 26) or ``step_response`` (eq. 24, Fig. 9)."""
+    k_p: float = -2.67
+    """Eq. (24) position gain (Fig. 9: -2.67)."""
+    k_d: float = -0.34
+    """Eq. (24) velocity gain, s (Fig. 9: -0.34)."""
+    p_aux_x: float = 0.0
+    """Eq. (24) auxiliary ZMP input along the ground frame's x, m."""
+    p_aux_y: float = 0.0
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    tilt_rad: float = 0.5
+    """Fallen if the pelvis tilts more than this from vertical."""
+    capture_point_m: float = 0.12
+    """Fallen if the capture point is this far outside the support polygon."""
+    contact_n: float = 25.0
+    """Vertical force of a foot in contact, N."""
+
+
+@dataclass
+class StabilizerState:
+    """Everything that persists between ticks."""
+
+    attitude: AttitudeState | None = None
+    com: np.ndarray | None = None  # (2, 2) [pos; vel] x (x, y) in the measured ground frame
+    support: str = "double"
+    chest: ChestState = field(default_factory=ChestState)
+    feet: FootTorqueState = field(default_factory=FootTorqueState)
+    z_ctrl: float = 0.0
+    q_ik: np.ndarray | None = None
+    last_zmp: np.ndarray | None = None
+    tick: int = 0
+
+
+@dataclass
+class Reference:
+    """The pattern sample of this tick: frames (world), ZMP, CoM, support."""
+
+    frames: Frames
+    joints: np.ndarray
+    zmp: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    support: str
+
+
+class Stabilizer:
+    """The three-layer stabilizer of Kajita et al. 2010 (no I/O)."""
+
+    def __init__(
+        self,
+        kin: Kinematics,
+        gains: Gains | None = None,
+        thresholds: Thresholds | None = None,
+        dt: float = 0.005,
+        attitude: AttitudeParams | None = None,
+        foot_sensor: FootSensorGeometry | None = None,
+    ) -> None:
+        self.kin = kin
+        self.dt = dt
+        self.att_params = attitude or AttitudeParams()
+        self.foot_sensor = foot_sensor or FootSensorGeometry()
+        self.thresholds = thresholds or Thresholds()
+        self.state = StabilizerState()
+        self.log: dict[str, Any] = {}
+        self.set_gains(gains or Gains())
+
+    # ----------------------------------------------------------------- gains
+    def set_gains(self, gains: Gains) -> None:
+        """Apply a validated gain set (at a tick boundary)."""
+        self.gains = gains
+        self.K = tracking_gains(gains.z_c, gains.t_p, parse_poles(list(gains.poles), gains.z_c))
+        self.omega = omega(gains.z_c)
+        self.chest_params = ChestParams(gains.k_c, gains.t_c)
+        d = (gains.foot_d_roll, gains.foot_d_pitch)
+        t = (gains.foot_t_roll, gains.foot_t_pitch)
+        self.foot_params = FootTorqueParams(d_r=d, t_r=t, d_l=d, t_l=t)
+        self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
+        self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
+
+    def reset(self) -> None:
+        self.state = StabilizerState()
+
+    # ------------------------------------------------------------ estimation
+    def estimate(self, gyro: np.ndarray, accel: np.ndarray, acc_ground: np.ndarray | None) -> None:
+        """Pelvis attitude: KF predict with the gyro, correct with the accelerometer.
+
+        ``acc_ground``: the pattern's CoM acceleration in the ground frame (the
+        LIPM's omega^2 (x^d - p^d)), given to the filter as the expected body
+        acceleration. It comes from the reference, not from the estimates, so
+        that an attitude error cannot feed back into itself.
+        """
+        st = self.state
+        if st.attitude is None:
+            st.attitude = attitude_init(accel, self.att_params)
+            return
+        att = attitude_predict(st.attitude, gyro, self.dt, self.att_params)
+        hint = None
+        if acc_ground is not None and self._g_meas is not None:
+            hint = self._g_meas.vec_to_parent(np.array([acc_ground[0], acc_ground[1], 0.0]))
+        st.attitude = attitude_update(att, accel, self.att_params, hint)
+
+    # ----------------------------------------------------------------- cycle
+    _g_meas: GroundFrame | None = None
+
+    def cycle(
+        self,
+        q: np.ndarray,
+        gyro: np.ndarray,
+        accel: np.ndarray,
+        ft_r: np.ndarray,
+        ft_l: np.ndarray,
+        ref: Reference,
+    ) -> np.ndarray:
+        """One tick: returns the joint references (29,), rad. Fills :attr:`log`."""
+        t0 = time.perf_counter()
+        st = self.state
+        g = self.gains
+        kin = self.kin
+        log = self.log
+        # ---- 1. estimation --------------------------------------------------
+        fr = ref.frames
+        G_d = ground_frame(ref.support, fr.p_r, fr.rot_r, fr.p_l, fr.rot_l)
+        acc_ref = self.omega**2 * (G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2])
+        self.estimate(gyro, accel, acc_ref)
+        assert st.attitude is not None
+        R_b = st.attitude.rot
+        qm = kin.configuration(q, np.zeros(3), R_b)
+        fm = kin.frames(qm)
+        p_ft_r, R_ft_r = kin.frame_placement(kin.f_ft_r)
+        p_ft_l, R_ft_l = kin.frame_placement(kin.f_ft_l)
+        f_r, t_r = sole_wrench(ft_r, R_ft_r, self.foot_sensor)
+        f_l, t_l = sole_wrench(ft_l, R_ft_l, self.foot_sensor)
+        t1 = time.perf_counter()
+
+        support = ref.support
+        G_m = ground_frame(support, fm.p_r, fm.rot_r, fm.p_l, fm.rot_l)  # Fig. 8, measured
+        if st.support != support and st.com is not None:
+            G_prev = ground_frame(st.support, fm.p_r, fm.rot_r, fm.p_l, fm.rot_l)  # previous definition, now
+            rel = relative(G_prev, G_m)
+            st.com = reframe(st.com, rel.origin, rel.yaw)
+        st.support = support
+        self._g_meas = G_m
+        Rg = G_m.rotation().T
+        pr_g, pl_g = G_m.to_local(fm.p_r), G_m.to_local(fm.p_l)
+        Rr_g, Rl_g = Rg @ fm.rot_r, Rg @ fm.rot_l
+        fr_g, fl_g = Rr_g @ f_r, Rl_g @ f_l
+        tr_g, tl_g = Rr_g @ t_r, Rl_g @ t_l
+        zmp, fz = zmp_of_wrenches([pr_g, pl_g], [fr_g, fl_g], [tr_g, tl_g], fz_min=self.thresholds.contact_n)
+        com_g = G_m.to_local(fm.com)
+        if st.com is None:
+            st.com = ComEstimator.init(com_g)
+        st.com = self.com_est.step(st.com, com_g[:2], zmp)
+        st.last_zmp = zmp if zmp is not None else st.com[0].copy()
+        c, cd = st.com[0], st.com[1]
+        p_meas = st.last_zmp
+
+        # reference in its own ground frame
+        c_ref = G_d.to_local(ref.com)[:2]
+        cd_ref = G_d.vec_to_local(np.array([ref.com_vel[0], ref.com_vel[1], 0.0]))[:2]
+        p_ref = G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
+
+        # support polygon (measured feet in contact per the pattern's phase)
+        yaw_r = math.atan2(Rr_g[1, 0], Rr_g[0, 0])
+        yaw_l = math.atan2(Rl_g[1, 0], Rl_g[0, 0])
+        poly_r = rectangle(pr_g, yaw_r, SOLE_X, SOLE_Y) if support in ("double", "right") else None
+        poly_l = rectangle(pl_g, yaw_l, SOLE_X, SOLE_Y) if support in ("double", "left") else None
+        polys = [p for p in (poly_r, poly_l) if p is not None]
+        hull = convex_hull(np.vstack(polys)) if len(polys) > 1 else polys[0]
+        cp = c + cd / self.omega  # capture point
+        t2 = time.perf_counter()
+
+        # ---- 2. CoM/ZMP layer: eq. (26) --------------------------------------
+        if g.stabilizer and g.law == "step_response":
+            aux = (g.p_aux_x, g.p_aux_y)
+            p_star = np.array([
+                step_response_control(p_ref[i], c[i], c_ref[i], cd[i], g.k_p, g.k_d, aux[i]) for i in range(2)
+            ])
+        elif g.stabilizer:
+            p_star = np.array([
+                tracking_control(self.K, np.array([c_ref[i], cd_ref[i], p_ref[i]]), np.array([c[i], cd[i], p_meas[i]]), p_ref[i])
+                for i in range(2)
+            ])
+        else:
+            p_star = p_ref.copy()
+        p_star_c = p_star if contains(hull, p_star) else closest_point(hull, p_star)
+        t3 = time.perf_counter()
+
+        # ---- 3. posture/force layer ------------------------------------------
+        out = fr.copy()
+        if g.stabilizer:
+            dist = distribute(p_star_c, pr_g, pl_g, poly_r, poly_l, kin.mass)
+            # foot torque targets in each sole's frame (reaction torques about the sole point)
+            tau_ref_r = Rr_g.T @ dist.tau_r
+            tau_ref_l = Rl_g.T @ dist.tau_l
+            in_r = poly_r is not None
+            in_l = poly_l is not None
+            st.feet = foot_torque_step(
+                st.feet,
+                tau_ref_r if in_r else t_r, t_r,
+                tau_ref_l if in_l else t_l, t_l,
+                self.foot_params, self.dt,
+            )
+            st.z_ctrl = force_difference_step(
+                st.z_ctrl, dist.f_r[2], dist.f_l[2], fr_g[2], fl_g[2], self.force_params, self.dt,
+                double_support=support == "double",
+            )
+            roll_c, pitch_c, _ = rpy_of(fm.rot_c)
+            roll_cd, pitch_cd, _ = rpy_of(fr.rot_c)
+            st.chest = chest_posture_step(st.chest, roll_cd, pitch_cd, roll_c, pitch_c, self.chest_params, self.dt)
+            out.rot_r = modified_foot_rotation(fr.rot_r, *st.feet.r)  # eq. (15)
+            out.rot_l = modified_foot_rotation(fr.rot_l, *st.feet.l)
+            # In single support the body turns about the support foot by the
+            # opposite of that foot's modification; carry the swing foot along so
+            # it lands where the pattern puts it relative to the support foot.
+            if support == "left":
+                _follow(out, "r", fr.p_l, fr.rot_l, out.rot_l)
+            elif support == "right":
+                _follow(out, "l", fr.p_r, fr.rot_r, out.rot_r)
+            phi = pelvis_roll(st.z_ctrl, kin.hip_distance)  # eq. (21)
+            out.rot_b = modified_pelvis_rotation(fr.rot_b, phi)
+            out.rot_c = modified_chest_rotation(fr.rot_c, st.chest)  # eq. (3)
+        else:
+            dist = None
+            phi = 0.0
+        t4 = time.perf_counter()
+
+        # ---- 4. inverse kinematics -------------------------------------------
+        if g.stabilizer:
+            q0 = st.q_ik if st.q_ik is not None else ref.joints
+            q0 = q0.copy()
+            q0[15:] = ref.joints[15:]
+            res = kin.ik(out, q0, max_iters=4, tol=1e-7)
+            q_cmd = res.joints
+            st.q_ik = q_cmd
+            ik_err = res.error
+        else:
+            q_cmd = ref.joints.copy()
+            st.q_ik = None
+            ik_err = 0.0
+        t5 = time.perf_counter()
+        st.tick += 1
+
+        # ---- log (telemetry) -------------------------------------------------
+        roll_b, pitch_b, yaw_b = rpy_of(R_b)
+        log.update(
+            support=support,
+            zmp_ref=p_ref, zmp_mod=p_star_c, zmp_meas=zmp, zmp_raw=p_star,
+            com_ref=c_ref, com_vel_ref=cd_ref, com=c, com_vel=cd, com_kin=com_g,
+            capture_point=cp, cp_margin=signed_distance(hull, cp),
+            fz_total=fz, f_r=fr_g, f_l=fl_g, tau_r=t_r, tau_l=t_l,
+            f_ref_r=None if dist is None else dist.f_r, f_ref_l=None if dist is None else dist.f_l,
+            tau_ref_r=None if dist is None else Rr_g.T @ dist.tau_r,
+            tau_ref_l=None if dist is None else Rl_g.T @ dist.tau_l,
+            alpha=None if dist is None else dist.alpha,
+            foot_r=st.feet.r, foot_l=st.feet.l, z_ctrl=st.z_ctrl, pelvis_roll=phi,
+            chest=(st.chest.droll, st.chest.dpitch), chest_rpy=rpy_of(fm.rot_c), chest_rpy_ref=rpy_of(fr.rot_c),
+            pelvis_rpy=(roll_b, pitch_b, yaw_b), pelvis_rpy_ref=rpy_of(fr.rot_b),
+            gyro_bias=st.attitude.bias, ik_error=ik_err, hull=hull,
+            t_estimation=t1 - t0, t_kinematics=t2 - t1, t_com_zmp=t3 - t2, t_posture_force=t4 - t3,
+            t_ik=t5 - t4, t_total=t5 - t0,
+        )
+        return q_cmd
+
+    # -------------------------------------------------------------- falling
+    def fall_reason(self) -> str | None:
+        """Why the robot is falling, or None (thresholds of :class:`Thresholds`)."""
+        st = self.state
+        if st.attitude is None:
+            return None
+        R = st.attitude.rot
+        tilt = math.acos(max(-1.0, min(1.0, R[2, 2])))
+        if tilt > self.thresholds.tilt_rad:
+            return f"pelvis tilt {math.degrees(tilt):.0f} deg > {math.degrees(self.thresholds.tilt_rad):.0f} deg"
+        m = self.log.get("cp_margin")
+        if m is not None and m > self.thresholds.capture_point_m:
+            return f"capture point {m * 100:.0f} cm outside the support polygon"
+        return None
+
+
+def _follow(out: Frames, swing: str, p_sup: np.ndarray, rot_sup_ref: np.ndarray, rot_sup_mod: np.ndarray) -> None:
+    """Apply the support foot's modification (rotation about its sole point) to the swing foot."""
+    dR = rot_sup_mod @ rot_sup_ref.T
+    if swing == "r":
+        out.p_r = p_sup + dR @ (out.p_r - p_sup)
+        out.rot_r = dR @ out.rot_r
+    else:
+        out.p_l = p_sup + dR @ (out.p_l - p_sup)
+        out.rot_l = dR @ out.rot_l
+
+
+def gains_with(g: Gains, **kw: Any) -> Gains:
+    return replace(g, **kw)
