@@ -6,9 +6,12 @@ rotation pelvis-to-world R and the gyro bias b:
 
 * predict with the gyro: R <- R exp([w - b]x dt);
 * correct with the accelerometer's direction, which at rest is the "up"
-  vector in the pelvis frame, R^T e_z. The measurement noise grows with
-  |(|a| - g)| so impacts and accelerations of walking are trusted less, and an
-  optional expected linear acceleration (world frame) can be subtracted.
+  vector in the pelvis frame, R^T e_z. At rest (the caller knows: the
+  walking pattern is standing still) it is trusted (``accel_dir_noise_rest``),
+  which also calibrates the gyro bias; in motion the body's own accelerations
+  make it a poor "up" and it is trusted little (``accel_dir_noise``), more so
+  when | |a| - g | is large; an expected linear acceleration (world frame) can
+  be given and is subtracted.
 
 Roll and pitch are observable; yaw is not (it follows the gyro and drifts
 with the z bias), which the controller tolerates: it only uses yaw relative to
@@ -33,14 +36,16 @@ G = 9.81
 class AttitudeParams:
     gyro_noise: float = 1e-3
     """Gyro angle random walk, rad/sqrt(s) (noise density of the rate)."""
-    bias_walk: float = 2e-4
+    bias_walk: float = 2e-5
     """Gyro bias random walk, rad/s per sqrt(s)."""
-    accel_dir_noise: float = 0.2
-    """Std of the accelerometer's direction at rest, rad (walking accelerations
-    count as noise here)."""
+    accel_dir_noise: float = 1.0
+    """Std of the accelerometer's direction in motion, rad (walking
+    accelerations count as noise here)."""
+    accel_dir_noise_rest: float = 0.1
+    """Std of the accelerometer's direction at rest, rad."""
     accel_dyn_gain: float = 4.0
     """Extra direction std per unit of | |a|/g - 1 |, rad."""
-    init_angle_std: float = 0.2
+    init_angle_std: float = 0.05
     init_bias_std: float = 0.01
 
 
@@ -66,7 +71,8 @@ def attitude_init(accel: np.ndarray, params: AttitudeParams, yaw: float = 0.0) -
     else:
         roll = math.atan2(a[1], a[2])
         pitch = math.atan2(-a[0], math.hypot(a[1], a[2]))
-    P = np.diag([params.init_angle_std**2] * 3 + [params.init_bias_std**2] * 3)
+    # yaw is a free choice here: give it no uncertainty to absorb corrections
+    P = np.diag([params.init_angle_std**2] * 2 + [1e-8] + [params.init_bias_std**2] * 3)
     return AttitudeState(rpy(roll, pitch, yaw), np.zeros(3), P)
 
 
@@ -90,10 +96,12 @@ def attitude_update(
     accel: np.ndarray,
     params: AttitudeParams,
     lin_acc_world: np.ndarray | None = None,
+    at_rest: bool = False,
 ) -> AttitudeState:
     """Correct with the accelerometer (specific force, m/s^2, pelvis frame).
 
-    ``lin_acc_world``: the pelvis' expected linear acceleration (m/s^2) if known.
+    ``lin_acc_world``: the pelvis' expected linear acceleration (m/s^2) if known;
+    ``at_rest``: the body is known to be still (trust the accelerometer).
     """
     a = np.asarray(accel, dtype=float)
     na = float(np.linalg.norm(a))
@@ -107,7 +115,8 @@ def attitude_update(
     y = a / na
     H = np.zeros((3, 6))
     H[:, :3] = skew(h)
-    sigma = params.accel_dir_noise + params.accel_dyn_gain * abs(na / G - 1.0)
+    base = params.accel_dir_noise_rest if at_rest else params.accel_dir_noise
+    sigma = base + params.accel_dyn_gain * abs(na / G - 1.0)
     S = H @ state.cov @ H.T + np.eye(3) * sigma**2
     K = state.cov @ H.T @ np.linalg.solve(S, np.eye(3))
     dx = K @ (y - h)
@@ -127,6 +136,7 @@ def attitude_step(
     dt: float,
     params: AttitudeParams,
     lin_acc_world: np.ndarray | None = None,
+    at_rest: bool = False,
 ) -> AttitudeState:
     """Predict then correct: one control tick."""
-    return attitude_update(attitude_predict(state, gyro, dt, params), accel, params, lin_acc_world)
+    return attitude_update(attitude_predict(state, gyro, dt, params), accel, params, lin_acc_world, at_rest)

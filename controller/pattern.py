@@ -52,6 +52,7 @@ class Pattern:
     com: np.ndarray  # (n, 3) reference CoM, m
     com_vel: np.ndarray  # (n, 3) m/s
     support: np.ndarray  # (n,) int8: 0 double, 1 right, 2 left
+    swing: np.ndarray | None = None  # (n,) progress 0..1 through the current swing, NaN in double support
     footsteps: list[Footstep] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
     _rot: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
@@ -84,6 +85,12 @@ class Pattern:
             self.rotations("c")[k].copy(),
             self.com[k].copy(),
         )
+
+    def swing_progress(self, k: int) -> float | None:
+        if self.swing is None:
+            return None
+        v = float(self.swing[k])
+        return None if math.isnan(v) else v
 
     def support_name(self, k: int) -> str:
         return SUPPORT_NAMES[int(self.support[k])]
@@ -133,6 +140,7 @@ def _foot_tracks(plan: Plan, t: np.ndarray, gait: GaitParams) -> dict[str, np.nd
         pos[side][:, 1] = cur[side].y
         yaw[side][:] = cur[side].yaw
     support = np.zeros(n, dtype=np.int8)
+    swing = np.full(n, np.nan)
     for f, t0, t1 in zip(plan.steps, plan.lift_t, plan.land_t):
         prev = cur[f.side]
         sw = (t >= t0) & (t < t1)
@@ -148,8 +156,10 @@ def _foot_tracks(plan: Plan, t: np.ndarray, gait: GaitParams) -> dict[str, np.nd
         P[after, 0], P[after, 1], P[after, 2] = f.x, f.y, 0.0
         yaw[f.side][after] = f.yaw
         support[sw] = SUPPORT_LEFT if f.side == "right" else SUPPORT_RIGHT
+        swing[sw] = s
         cur[f.side] = f
-    return {"p_r": pos["right"], "p_l": pos["left"], "yaw_r": yaw["right"], "yaw_l": yaw["left"], "support": support}
+    return {"p_r": pos["right"], "p_l": pos["left"], "yaw_r": yaw["right"], "yaw_l": yaw["left"],
+            "support": support, "swing": swing}
 
 
 def _zmp_reference(plan: Plan, t: np.ndarray, gait: GaitParams) -> np.ndarray:
@@ -251,6 +261,7 @@ def generate(
         com=com,
         com_vel=com_vel,
         support=support,
+        swing=tracks["swing"],
         footsteps=list(plan.steps),
         meta=meta,
     )

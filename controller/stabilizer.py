@@ -34,6 +34,7 @@ from .force_difference import ForceDiffParams, force_difference_step, modified_p
 from .geometry import closest_point, contains, convex_hull, rectangle, signed_distance
 from .ground_frame import GroundFrame, ground_frame, relative
 from .kinematics import Frames, Kinematics
+from .landing import LandingParams, LandingState, landing_step
 from .lipm import omega
 from .rotations import rpy_of
 from .tracking import parse_poles, step_response_control, tracking_control, tracking_gains
@@ -65,9 +66,9 @@ class Gains:
     """Foot torque damping D about the sole's y axis, N m / (rad/s) (eq. 17)."""
     foot_t_roll: float = 0.5
     foot_t_pitch: float = 0.5
-    force_d: float = 10000.0
+    force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
-    force_t: float = 1.0
+    force_t: float = 0.3
     """Force difference time constant T, s."""
     stabilizer: bool = True
     """False: play the pattern open loop."""
@@ -103,6 +104,7 @@ class StabilizerState:
     feet: FootTorqueState = field(default_factory=FootTorqueState)
     z_ctrl: float = 0.0
     q_ik: np.ndarray | None = None
+    landing: LandingState = field(default_factory=LandingState)
     last_zmp: np.ndarray | None = None
     tick: int = 0
 
@@ -117,6 +119,8 @@ class Reference:
     com: np.ndarray
     com_vel: np.ndarray
     support: str
+    swing: float | None = None
+    """Progress 0..1 through the current swing (None in double support)."""
 
 
 class Stabilizer:
@@ -130,12 +134,14 @@ class Stabilizer:
         dt: float = 0.005,
         attitude: AttitudeParams | None = None,
         foot_sensor: FootSensorGeometry | None = None,
+        landing: LandingParams | None = None,
     ) -> None:
         self.kin = kin
         self.dt = dt
         self.att_params = attitude or AttitudeParams()
         self.foot_sensor = foot_sensor or FootSensorGeometry()
         self.thresholds = thresholds or Thresholds()
+        self.landing_params = landing or LandingParams()
         self.state = StabilizerState()
         self.log: dict[str, Any] = {}
         self.set_gains(gains or Gains())
@@ -157,7 +163,7 @@ class Stabilizer:
         self.state = StabilizerState()
 
     # ------------------------------------------------------------ estimation
-    def estimate(self, gyro: np.ndarray, accel: np.ndarray, acc_ground: np.ndarray | None) -> None:
+    def estimate(self, gyro: np.ndarray, accel: np.ndarray, acc_ground: np.ndarray | None, at_rest: bool) -> None:
         """Pelvis attitude: KF predict with the gyro, correct with the accelerometer.
 
         ``acc_ground``: the pattern's CoM acceleration in the ground frame (the
@@ -173,7 +179,7 @@ class Stabilizer:
         hint = None
         if acc_ground is not None and self._g_meas is not None:
             hint = self._g_meas.vec_to_parent(np.array([acc_ground[0], acc_ground[1], 0.0]))
-        st.attitude = attitude_update(att, accel, self.att_params, hint)
+        st.attitude = attitude_update(att, accel, self.att_params, hint, at_rest)
 
     # ----------------------------------------------------------------- cycle
     _g_meas: GroundFrame | None = None
@@ -197,7 +203,8 @@ class Stabilizer:
         fr = ref.frames
         G_d = ground_frame(ref.support, fr.p_r, fr.rot_r, fr.p_l, fr.rot_l)
         acc_ref = self.omega**2 * (G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2])
-        self.estimate(gyro, accel, acc_ref)
+        at_rest = bool(np.hypot(*ref.com_vel[:2]) < 1e-3 and np.hypot(*acc_ref) < 1e-2)
+        self.estimate(gyro, accel, acc_ref, at_rest)
         assert st.attitude is not None
         R_b = st.attitude.rot
         qm = kin.configuration(q, np.zeros(3), R_b)
@@ -268,14 +275,12 @@ class Stabilizer:
             # foot torque targets in each sole's frame (reaction torques about the sole point)
             tau_ref_r = Rr_g.T @ dist.tau_r
             tau_ref_l = Rl_g.T @ dist.tau_l
-            in_r = poly_r is not None
-            in_l = poly_l is not None
-            st.feet = foot_torque_step(
-                st.feet,
-                tau_ref_r if in_r else t_r, t_r,
-                tau_ref_l if in_l else t_l, t_l,
-                self.foot_params, self.dt,
-            )
+            touch = self.landing_params.touch_n
+            # a support foot tracks its target; a swing foot in contact with the
+            # ground complies with it (zero torque); in the air it returns to neutral
+            ref_r = tau_ref_r if poly_r is not None else (np.zeros(3) if f_r[2] > touch else t_r)
+            ref_l = tau_ref_l if poly_l is not None else (np.zeros(3) if f_l[2] > touch else t_l)
+            st.feet = foot_torque_step(st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt)
             st.z_ctrl = force_difference_step(
                 st.z_ctrl, dist.f_r[2], dist.f_l[2], fr_g[2], fl_g[2], self.force_params, self.dt,
                 double_support=support == "double",
@@ -295,9 +300,15 @@ class Stabilizer:
             phi = pelvis_roll(st.z_ctrl, kin.hip_distance)  # eq. (21)
             out.rot_b = modified_pelvis_rotation(fr.rot_b, phi)
             out.rot_c = modified_chest_rotation(fr.rot_c, st.chest)  # eq. (3)
+            land = landing_step(st.landing, support, ref.swing, float(fr_g[2]), float(fl_g[2]),
+                                float(pr_g[2]), float(pl_g[2]), self.landing_params, self.dt)
+            out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
+            out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])
+            out.p_b = out.p_b + np.array([0.0, 0.0, land.dz_body])
         else:
             dist = None
             phi = 0.0
+            land = None
         t4 = time.perf_counter()
 
         # ---- 4. inverse kinematics -------------------------------------------
@@ -328,6 +339,7 @@ class Stabilizer:
             tau_ref_r=None if dist is None else Rr_g.T @ dist.tau_r,
             tau_ref_l=None if dist is None else Rl_g.T @ dist.tau_l,
             alpha=None if dist is None else dist.alpha,
+            landing=None if land is None else (land.dz_r, land.dz_l, land.dz_body),
             foot_r=st.feet.r, foot_l=st.feet.l, z_ctrl=st.z_ctrl, pelvis_roll=phi,
             chest=(st.chest.droll, st.chest.dpitch), chest_rpy=rpy_of(fm.rot_c), chest_rpy_ref=rpy_of(fr.rot_c),
             pelvis_rpy=(roll_b, pitch_b, yaw_b), pelvis_rpy_ref=rpy_of(fr.rot_b),

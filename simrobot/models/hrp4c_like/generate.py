@@ -41,6 +41,7 @@ FOREARM = 0.23
 # Foot rubber bush (per foot, about the sensor point): N m/rad and N m s/rad
 BUSH_STIFFNESS = 3000.0
 BUSH_DAMPING = 40.0
+SOLE_SOLREF = "0.015 1"  # rubber sole: MuJoCo soft contact time constant (s) and damping ratio
 
 # ---- Walking posture of the stand keyframe ---------------------------------
 STAND_KNEE = 0.62  # rad of knee flexion, chosen so that the CoM is at z_c ~ 0.87 m
@@ -285,7 +286,7 @@ def build() -> tuple[str, list[tuple[str, J]]]:
     x.open('<default class="sole">')
     x.add(
         '<geom contype="2" conaffinity="1" group="3" density="0" friction="1.0 0.02 0.001" '
-        'solref="0.005 1" solimp="0.95 0.99 0.001" condim="3" rgba="0.1 0.1 0.1 1"/>'
+        f'solref="{SOLE_SOLREF}" solimp="0.95 0.99 0.001" condim="3" rgba="0.1 0.1 0.1 1"/>'
     )
     x.close("default")
     x.close("default")

@@ -11,7 +11,7 @@
         <geom contype="2" conaffinity="1" group="3" density="0" rgba="0.5 0.6 0.9 0.4"/>
       </default>
       <default class="sole">
-        <geom contype="2" conaffinity="1" group="3" density="0" friction="1.0 0.02 0.001" solref="0.005 1" solimp="0.95 0.99 0.001" condim="3" rgba="0.1 0.1 0.1 1"/>
+        <geom contype="2" conaffinity="1" group="3" density="0" friction="1.0 0.02 0.001" solref="0.015 1" solimp="0.95 0.99 0.001" condim="3" rgba="0.1 0.1 0.1 1"/>
       </default>
     </default>
   </default>
