@@ -17,10 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
 from . import wire
+from .rotations import rot_x, rot_y
 
 ROBOT_XML = Path(__file__).resolve().parent.parent / "simrobot" / "models" / "hrp4c_like" / "robot.xml"
 
@@ -133,6 +136,90 @@ class Kinematics:
 
     # ------------------------------------------------------------------ IK
     def ik(
+        self,
+        target: Frames,
+        joints_init: np.ndarray,
+        max_iters: int = 6,
+        tol: float = 1e-6,
+        damping: float = 1e-4,
+    ) -> IkResult:
+        """Joint angles realising the target frames (feet, pelvis, chest).
+
+        The pelvis is placed at its target pose; each leg (6 joints) and the
+        waist (3 joints) are solved in closed form (:meth:`ik_analytic`); if a
+        joint limit clipped the solution, damped least squares
+        (:meth:`ik_numeric`) refines it from there, within the limits. The other
+        joints keep their ``joints_init`` values.
+        """
+        joints, clamped = self.ik_analytic(target, joints_init)
+        if not clamped:
+            return IkResult(joints, 0.0, 0, True, False)
+        res = self.ik_numeric(target, joints, max_iters=max_iters, tol=tol, damping=damping)
+        res.clamped = True
+        return res
+
+    def _leg_geometry(self) -> None:
+        m = self.model
+        d = m.createData()
+        q = pin.neutral(m)
+        pin.framesForwardKinematics(m, d, q)
+        B = d.oMf[self.f_b]
+        self._hip = {}
+        self._ankle_to_sole = {}
+        for side, fid in (("r", self.f_r), ("l", self.f_l)):
+            hip = d.oMi[m.getJointId(f"{side}_hip_roll")].translation
+            knee = d.oMi[m.getJointId(f"{side}_knee")].translation
+            ankle = d.oMi[m.getJointId(f"{side}_ankle_roll")].translation
+            self._hip[side] = B.rotation.T @ (hip - B.translation)
+            self._thigh = float(np.linalg.norm(knee - hip))
+            self._shank = float(np.linalg.norm(ankle - knee))
+            S = d.oMf[fid]
+            self._ankle_to_sole[side] = S.rotation.T @ (ankle - S.translation)
+
+    def ik_analytic(self, target: Frames, joints_init: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Closed-form IK of both legs (hip yaw-roll-pitch, knee, ankle pitch-roll,
+        intersecting hip and ankle axes, as in Kajita's textbook) and of the
+        waist (yaw-pitch-roll from the chest's orientation relative to the
+        pelvis). Returns (joints, clamped): joint limits are enforced by
+        clipping, and ``clamped`` says whether any limit was active. A foot out
+        of reach gives the stretched leg pointing at it (the knee at its limit),
+        never a NaN.
+        """
+        if not hasattr(self, "_hip"):
+            self._leg_geometry()
+        joints = np.array(joints_init, dtype=float)
+        Rb, pb = target.rot_b, target.p_b
+        A, Bl = self._thigh, self._shank
+        for side, sl, ps, Rf in (("r", LEG_R, target.p_r, target.rot_r), ("l", LEG_L, target.p_l, target.rot_l)):
+            hip = pb + Rb @ self._hip[side]
+            ankle = ps + Rf @ self._ankle_to_sole[side]
+            r = Rf.T @ (hip - ankle)
+            C = float(np.sqrt(r @ r))
+            cmax = (A + Bl) * (1.0 - 1e-9)
+            cmin = abs(A - Bl) + 1e-6
+            C = min(max(C, cmin), cmax)
+            c5 = (A * A + Bl * Bl - C * C) / (2.0 * A * Bl)
+            knee = math.pi - math.acos(min(1.0, max(-1.0, c5)))
+            alpha = math.asin(min(1.0, max(-1.0, A * math.sin(math.pi - knee) / C)))
+            ankle_roll = math.atan2(r[1], r[2])
+            ankle_pitch = -math.atan2(r[0], math.copysign(1.0, r[2]) * math.hypot(r[1], r[2])) - alpha
+            R = Rb.T @ Rf @ rot_x(-ankle_roll) @ rot_y(-(knee + ankle_pitch))
+            hip_yaw = math.atan2(-R[0, 1], R[1, 1])
+            cz, sz = math.cos(hip_yaw), math.sin(hip_yaw)
+            hip_roll = math.atan2(R[2, 1], -R[0, 1] * sz + R[1, 1] * cz)
+            hip_pitch = math.atan2(-R[2, 0], R[2, 2])
+            joints[sl] = (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
+        Rw = Rb.T @ target.rot_c  # = Rz(yaw) Ry(pitch) Rx(roll)
+        pitch = math.atan2(-Rw[2, 0], math.hypot(Rw[2, 1], Rw[2, 2]))
+        joints[WAIST] = (math.atan2(Rw[1, 0], Rw[0, 0]), pitch, math.atan2(Rw[2, 1], Rw[2, 2]))
+        lo, hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
+        sub = joints[IK_JOINTS]
+        clamped = bool(np.any(sub < lo - 1e-12) or np.any(sub > hi + 1e-12))
+        if clamped:
+            joints[IK_JOINTS] = np.clip(sub, lo, hi)
+        return joints, clamped
+
+    def ik_numeric(
         self,
         target: Frames,
         joints_init: np.ndarray,

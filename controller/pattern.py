@@ -227,8 +227,8 @@ def generate(
     mb_zmp = multibody_zmp(kin, t, joints, p_b, quat_b)
     for _ in range(passes):
         err = zmp - mb_zmp
-        dx = preview_track(err[:, 0], gains, np.zeros(3))
-        dy = preview_track(err[:, 1], gains, np.zeros(3))
+        dx = preview_track(err[:, 0], gains, np.zeros(3), lead_in=0)
+        dy = preview_track(err[:, 1], gains, np.zeros(3), lead_in=0)
         com[:, 0] += dx[:, 0]
         com[:, 1] += dy[:, 0]
         com_vel[:, 0] += dx[:, 1]
@@ -242,7 +242,7 @@ def generate(
         "land_t": list(plan.land_t),
         "generator": "liptrack preview control (Kajita 2003), Q_e=1, R=1e-6, 1.6 s preview, "
         f"{passes} multibody correction passes",
-        "multibody_zmp_error_max_m": float(np.abs(zmp - mb_zmp).max()),
+        "multibody_zmp_error_max_m": float(np.linalg.norm(zmp - mb_zmp, axis=1)[2:-2].max()) if n > 4 else 0.0,
     }
     return Pattern(
         name=name,
@@ -284,12 +284,12 @@ def _solve_ik(kin: Kinematics, tracks: dict[str, np.ndarray], com: np.ndarray, j
         Rb = rot_z(yb)
         Rr, Rl = rot_z(yr), rot_z(yl)
         target = Frames(tracks["p_r"][k], Rr, tracks["p_l"][k], Rl, com[k] + offset, Rb, Rb)
-        for _ in range(5):
-            res = kin.ik(target, q_prev, max_iters=8, tol=1e-9)
+        for _ in range(6):
+            res = kin.ik(target, q_prev, max_iters=8, tol=1e-10)
             q_prev = res.joints
             c = kin.com(kin.configuration(res.joints, target.p_b, Rb))
             err = com[k] - c
-            if float(np.abs(err).max()) < 2e-6:
+            if float(np.abs(err).max()) < 1e-8:
                 break
             target.p_b = target.p_b + err
         offset = target.p_b - com[k]

@@ -64,11 +64,19 @@ def preview_gains(z_c: float, dt: float, horizon_s: float = 1.6, q_e: float = 1.
     return PreviewGains(A, B, C, float(Gi), Gx, Gp)
 
 
-def preview_track(p_ref: np.ndarray, gains: PreviewGains, x0: np.ndarray | None = None) -> np.ndarray:
+def preview_track(p_ref: np.ndarray, gains: PreviewGains, x0: np.ndarray | None = None,
+                  lead_in: int | None = None) -> np.ndarray:
     """CoM states [x, x', x''] (len(p_ref), 3) whose cart-table ZMP tracks ``p_ref``.
 
-    The reference beyond its end is held at its last value.
+    The reference beyond its end is held at its last value; before its start
+    it is held at its first value for ``lead_in`` samples (default: the preview
+    horizon), so the controller does not start with a jolt towards a change it
+    sees coming. Those lead-in samples are simulated and dropped.
     """
+    N0 = len(gains.Gp) if lead_in is None else lead_in
+    if N0 > 0:
+        full = preview_track(np.concatenate([np.full(N0, p_ref[0]), p_ref]), gains, x0, lead_in=0)
+        return full[N0:]
     n = len(p_ref)
     N = len(gains.Gp)
     ext = np.concatenate([p_ref, np.full(N + 1, p_ref[-1])])
