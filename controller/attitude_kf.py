@@ -120,13 +120,19 @@ def attitude_update(
     S = H @ state.cov @ H.T + np.eye(3) * sigma**2
     K = state.cov @ H.T @ np.linalg.solve(S, np.eye(3))
     dx = K @ (y - h)
-    R_new = R @ exp_so3(dx[:3])
-    # re-orthonormalise
-    u, _, vt = np.linalg.svd(R_new)
-    R_new = u @ vt
+    R_new = _orthonormalize(R @ exp_so3(dx[:3]))
     IKH = np.eye(6) - K @ H
     P = IKH @ state.cov @ IKH.T + K @ (np.eye(3) * sigma**2) @ K.T
     return AttitudeState(R_new, state.bias + dx[3:], 0.5 * (P + P.T))
+
+
+def _orthonormalize(R: np.ndarray) -> np.ndarray:
+    """Nearest rotation to an almost-orthonormal R (one Gram-Schmidt pass)."""
+    x = R[:, 0] / math.sqrt(R[0, 0] ** 2 + R[1, 0] ** 2 + R[2, 0] ** 2)
+    y = R[:, 1] - (x @ R[:, 1]) * x
+    y = y / math.sqrt(y @ y)
+    z = np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
+    return np.column_stack((x, y, z))
 
 
 def attitude_step(

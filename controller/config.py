@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Literal
 
 from .configload import ConfigError, check, load_toml
+from .gains import Gains, Thresholds
+from .landing import LandingParams
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG_FILE = REPO_ROOT / "config" / "liptrack.toml"
@@ -133,11 +135,78 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class ControllerConfig:
+    """The controller daemon."""
+
+    mode: Literal["lockstep", "realtime"] = "lockstep"
+    """lockstep: each sensor message is answered, however long it takes to come;
+    realtime: ticks are also supervised on absolute 5 ms deadlines (late ticks counted)."""
+    dt: float = 0.005
+    sensor_timeout_s: float = 0.05
+    """No new sensors for this long (wall clock) -> state no_sensors, command held."""
+    calibrate_s: float = 1.0
+    """Standing still at start: gyro bias and attitude from the IMU, s (robot time)."""
+    ramp_s: float = 1.0
+    """Joint interpolation from the measured posture to the stand pattern, s."""
+    settle_s: float = 2.0
+    """Standing with the stabilizer before a walk may start, s."""
+    autostart: str = ""
+    """Built-in pattern to start once standing ("" = none)."""
+    telemetry: bool = True
+    gains: Gains = field(default_factory=Gains)
+    thresholds: Thresholds = field(default_factory=Thresholds)
+    landing: LandingParams = field(default_factory=LandingParams)
+
+    def validate(self) -> None:
+        check(self.sensor_timeout_s > 0, "sensor_timeout_s", "must be > 0")
+        check(self.calibrate_s >= 0 and self.ramp_s >= 0 and self.settle_s >= 0, "calibrate_s", "times must be >= 0")
+        if self.autostart:
+            from .pattern import BUILTIN
+
+            check(self.autostart in BUILTIN, "autostart", f"must be one of {list(BUILTIN)} or empty")
+        from .params import ParamError, ParamSet, get_params, validate_set
+
+        ps = ParamSet(self.gains, self.thresholds, self.landing)
+        try:
+            validate_set(ps, get_params(ps))
+        except ParamError as e:
+            raise ConfigError(f"gains: {e}") from None
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    folder: str = "sessions"
+    """Where session files go (relative to the working directory)."""
+    chunk_size: int = 65536
+    flush_s: float = 1.0
+    compression: Literal["zstd", "lz4", "none"] = "zstd"
+    scene_rate_hz: float = 20.0
+    """Rate of the Foxglove 3D messages (frames, markers)."""
+
+
+@dataclass(frozen=True)
+class DashboardConfig:
+    host: str = "127.0.0.1"
+    port: int = 8080
+    token: str = ""
+    """Write token required for actions when serving beyond loopback ($LIPTRACK_TOKEN)."""
+    rate_hz: float = 30.0
+    window_s: float = 8.0
+
+    def validate(self) -> None:
+        check(0 < self.port < 65536, "port", "must be a TCP port")
+        check(1.0 <= self.rate_hz <= 120.0, "rate_hz", "must be in [1, 120]")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything, as in ``config/liptrack.toml``."""
 
     network: NetworkConfig = field(default_factory=NetworkConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    dashboard: DashboardConfig = field(default_factory=DashboardConfig)
 
 
 def load_config(path: str | Path | None = None) -> Config:

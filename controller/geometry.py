@@ -23,25 +23,24 @@ def rectangle(center: np.ndarray, yaw: float, x_range: tuple[float, float], y_ra
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull (CCW, no collinear points) of (N, 2) points: Andrew's monotone chain."""
-    pts = np.unique(np.asarray(points, dtype=float).round(12), axis=0)
+    pts = sorted({(round(float(p[0]), 12), round(float(p[1]), 12)) for p in points})
     if len(pts) <= 2:
-        return pts
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+        return np.array(pts, dtype=float).reshape(-1, 2)
 
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[np.ndarray] = []
+    lower: list[tuple[float, float]] = []
     for p in pts:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
 
 
 def signed_distance(poly: np.ndarray, p: np.ndarray) -> float:

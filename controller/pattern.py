@@ -24,7 +24,7 @@ import numpy as np
 from .footsteps import Footstep, GaitParams, Plan, walk_plan
 from .kinematics import Frames, Kinematics
 from .preview import preview_gains, preview_track
-from .rotations import matrix_to_quat, quat_to_matrix, rot_z, wrap_angle
+from .rotations import matrix_to_quat, quat_to_matrix, rot_z, wrap_angle, yaw_of
 
 SUPPORT_DOUBLE, SUPPORT_RIGHT, SUPPORT_LEFT = 0, 1, 2
 SUPPORT_NAMES = ("double", "right", "left")
@@ -91,6 +91,25 @@ class Pattern:
             return None
         v = float(self.swing[k])
         return None if math.isnan(v) else v
+
+    def next_foothold(self, k: int) -> tuple[np.ndarray, float] | None:
+        """Where the swing foot of sample k lands: (sole position (3,), yaw), or None
+        in double support."""
+        s = int(self.support[k])
+        if s == SUPPORT_DOUBLE:
+            return None
+        land = self._rot.get("land_index")
+        if land is None:
+            land = np.arange(self.n)
+            for j in range(self.n - 2, -1, -1):
+                if int(self.support[j]) != SUPPORT_DOUBLE and int(self.support[j + 1]) == int(self.support[j]):
+                    land[j] = land[j + 1]
+                elif int(self.support[j]) != SUPPORT_DOUBLE:
+                    land[j] = j + 1
+            self._rot["land_index"] = land
+        j = int(land[k])
+        P, R = (self.p_l, self.rotations("l")) if s == SUPPORT_RIGHT else (self.p_r, self.rotations("r"))
+        return P[j].copy(), yaw_of(R[j])
 
     def support_name(self, k: int) -> str:
         return SUPPORT_NAMES[int(self.support[k])]

@@ -88,6 +88,13 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     return -qa if qa[0] < 0 else qa
 
 
+def cross3(a, b) -> np.ndarray:
+    """a x b for 3-vectors (much faster than np.cross on single vectors)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """[v]x, the cross-product matrix: skew(a) @ b == cross(a, b)."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

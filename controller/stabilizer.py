@@ -31,66 +31,20 @@ from .chest_posture import ChestParams, ChestState, chest_posture_step, modified
 from .com_estimator import ComEstimator, ComEstimatorParams, reframe
 from .foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step, modified_foot_rotation
 from .force_difference import ForceDiffParams, force_difference_step, modified_pelvis_rotation, pelvis_roll
+from .gains import Gains, Thresholds
 from .geometry import closest_point, contains, convex_hull, rectangle, signed_distance
 from .ground_frame import GroundFrame, ground_frame, relative
 from .kinematics import Frames, Kinematics
 from .landing import LandingParams, LandingState, landing_step
 from .lipm import omega
 from .rotations import rpy_of
-from .tracking import parse_poles, step_response_control, tracking_control, tracking_gains
+from .tracking import check_gains, parse_poles, step_response_control, tracking_control, tracking_gains
 from .zmp_distributor import distribute
 from .zmp_measure import FootSensorGeometry, sole_wrench, zmp_of_wrenches
 
 SOLE_X = (-0.09, 0.13)
 SOLE_Y = (-0.055, 0.055)
 SUPPORTS = ("double", "right", "left")
-
-
-@dataclass(frozen=True)
-class Gains:
-    """Every gain and time constant of the stabilizer (SI units)."""
-
-    poles: tuple[float, float, float] = (-13.0, -3.0, -3.357955)
-    """Closed-loop poles of eq. (27), 1/s (the paper: -13, -3, -omega_c)."""
-    t_p: float = 0.05
-    """ZMP delay T_p of eq. (22), s."""
-    z_c: float = 0.87
-    """CoM height of eq. (23), m."""
-    k_c: float = 5.0
-    """Chest posture gain k_C, 1/s (eqs. 1-2)."""
-    t_c: float = 2.0
-    """Chest posture time constant T_C, s."""
-    foot_d_roll: float = 150.0
-    """Foot torque damping D about the sole's x axis, N m / (rad/s) (eq. 16)."""
-    foot_d_pitch: float = 150.0
-    """Foot torque damping D about the sole's y axis, N m / (rad/s) (eq. 17)."""
-    foot_t_roll: float = 0.5
-    foot_t_pitch: float = 0.5
-    force_d: float = 30000.0
-    """Force difference damping D, N / (m/s) (eq. 18)."""
-    force_t: float = 0.3
-    """Force difference time constant T, s."""
-    stabilizer: bool = True
-    """False: play the pattern open loop."""
-    law: str = "tracking"
-    """CoM/ZMP law: ``tracking`` (eq. 26) or ``step_response`` (eq. 24, Fig. 9)."""
-    k_p: float = -2.67
-    """Eq. (24) position gain (Fig. 9: -2.67)."""
-    k_d: float = -0.34
-    """Eq. (24) velocity gain, s (Fig. 9: -0.34)."""
-    p_aux_x: float = 0.0
-    """Eq. (24) auxiliary ZMP input along the ground frame's x, m."""
-    p_aux_y: float = 0.0
-
-
-@dataclass(frozen=True)
-class Thresholds:
-    tilt_rad: float = 0.5
-    """Fallen if the pelvis tilts more than this from vertical."""
-    capture_point_m: float = 0.12
-    """Fallen if the capture point is this far outside the support polygon."""
-    contact_n: float = 25.0
-    """Vertical force of a foot in contact, N."""
 
 
 @dataclass
@@ -121,6 +75,8 @@ class Reference:
     support: str
     swing: float | None = None
     """Progress 0..1 through the current swing (None in double support)."""
+    next_foot: tuple[np.ndarray, float] | None = None
+    """Landing sole position (pattern world) and yaw of the swing foot."""
 
 
 class Stabilizer:
@@ -150,17 +106,30 @@ class Stabilizer:
     def set_gains(self, gains: Gains) -> None:
         """Apply a validated gain set (at a tick boundary)."""
         self.gains = gains
-        self.K = tracking_gains(gains.z_c, gains.t_p, parse_poles(list(gains.poles), gains.z_c))
+        if gains.K is not None:
+            check_gains(gains.K, gains.z_c, gains.t_p)
+            self.K = np.array(gains.K, dtype=float)
+        else:
+            self.K = tracking_gains(gains.z_c, gains.t_p, parse_poles(list(gains.poles), gains.z_c))
         self.omega = omega(gains.z_c)
         self.chest_params = ChestParams(gains.k_c, gains.t_c)
-        d = (gains.foot_d_roll, gains.foot_d_pitch)
-        t = (gains.foot_t_roll, gains.foot_t_pitch)
-        self.foot_params = FootTorqueParams(d_r=d, t_r=t, d_l=d, t_l=t)
+        self.foot_params = FootTorqueParams(
+            d_r=(gains.foot_d_r_roll, gains.foot_d_r_pitch), t_r=(gains.foot_t_r_roll, gains.foot_t_r_pitch),
+            d_l=(gains.foot_d_l_roll, gains.foot_d_l_pitch), t_l=(gains.foot_t_l_roll, gains.foot_t_l_pitch),
+        )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
         self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
 
     def reset(self) -> None:
         self.state = StabilizerState()
+
+    def calibrate(self, gyro_mean: np.ndarray, accel_mean: np.ndarray) -> None:
+        """Start the attitude filter from a stretch of standing still: the mean
+        gyro reading is its bias, the mean accelerometer reading gives roll and pitch."""
+        att = attitude_init(np.asarray(accel_mean, dtype=float), self.att_params)
+        cov = att.cov.copy()
+        cov[3:, 3:] = np.eye(3) * 5e-4**2  # the mean of a still second pins the bias down
+        self.state.attitude = AttitudeState(att.rot, np.asarray(gyro_mean, dtype=float).copy(), cov)
 
     # ------------------------------------------------------------ estimation
     def estimate(self, gyro: np.ndarray, accel: np.ndarray, acc_ground: np.ndarray | None, at_rest: bool) -> None:
@@ -192,11 +161,17 @@ class Stabilizer:
         ft_r: np.ndarray,
         ft_l: np.ndarray,
         ref: Reference,
+        feedback: bool = True,
     ) -> np.ndarray:
-        """One tick: returns the joint references (29,), rad. Fills :attr:`log`."""
+        """One tick: returns the joint references (29,), rad. Fills :attr:`log`.
+
+        ``feedback=False`` runs the estimation only and returns ``ref.joints``
+        (ramps, the fallen state); so does ``gains.stabilizer = False``.
+        """
         t0 = time.perf_counter()
         st = self.state
         g = self.gains
+        fb = feedback and g.stabilizer
         kin = self.kin
         log = self.log
         # ---- 1. estimation --------------------------------------------------
@@ -250,15 +225,21 @@ class Stabilizer:
         polys = [p for p in (poly_r, poly_l) if p is not None]
         hull = convex_hull(np.vstack(polys)) if len(polys) > 1 else polys[0]
         cp = c + cd / self.omega  # capture point
+        # for the fall check, the polygon also holds the next foothold
+        cp_hull = hull
+        if ref.next_foot is not None:
+            nf = G_d.to_local(ref.next_foot[0])
+            nyaw = ref.next_foot[1] - G_d.yaw
+            cp_hull = convex_hull(np.vstack([hull, rectangle(nf, nyaw, SOLE_X, SOLE_Y)]))
         t2 = time.perf_counter()
 
         # ---- 2. CoM/ZMP layer: eq. (26) --------------------------------------
-        if g.stabilizer and g.law == "step_response":
+        if fb and g.law == "step_response":
             aux = (g.p_aux_x, g.p_aux_y)
             p_star = np.array([
                 step_response_control(p_ref[i], c[i], c_ref[i], cd[i], g.k_p, g.k_d, aux[i]) for i in range(2)
             ])
-        elif g.stabilizer:
+        elif fb:
             p_star = np.array([
                 tracking_control(self.K, np.array([c_ref[i], cd_ref[i], p_ref[i]]), np.array([c[i], cd[i], p_meas[i]]), p_ref[i])
                 for i in range(2)
@@ -270,7 +251,7 @@ class Stabilizer:
 
         # ---- 3. posture/force layer ------------------------------------------
         out = fr.copy()
-        if g.stabilizer:
+        if fb:
             dist = distribute(p_star_c, pr_g, pl_g, poly_r, poly_l, kin.mass)
             # foot torque targets in each sole's frame (reaction torques about the sole point)
             tau_ref_r = Rr_g.T @ dist.tau_r
@@ -312,7 +293,7 @@ class Stabilizer:
         t4 = time.perf_counter()
 
         # ---- 4. inverse kinematics -------------------------------------------
-        if g.stabilizer:
+        if fb:
             q0 = st.q_ik if st.q_ik is not None else ref.joints
             q0 = q0.copy()
             q0[15:] = ref.joints[15:]
@@ -331,9 +312,10 @@ class Stabilizer:
         roll_b, pitch_b, yaw_b = rpy_of(R_b)
         log.update(
             support=support,
+            ground=(float(G_d.origin[0]), float(G_d.origin[1]), float(G_d.origin[2]), float(G_d.yaw)),
             zmp_ref=p_ref, zmp_mod=p_star_c, zmp_meas=zmp, zmp_raw=p_star,
             com_ref=c_ref, com_vel_ref=cd_ref, com=c, com_vel=cd, com_kin=com_g,
-            capture_point=cp, cp_margin=signed_distance(hull, cp),
+            capture_point=cp, cp_margin=signed_distance(cp_hull, cp),
             fz_total=fz, f_r=fr_g, f_l=fl_g, tau_r=t_r, tau_l=t_l,
             f_ref_r=None if dist is None else dist.f_r, f_ref_l=None if dist is None else dist.f_l,
             tau_ref_r=None if dist is None else Rr_g.T @ dist.tau_r,

@@ -264,6 +264,128 @@ class SimControlReply(Struct, kw_only=True):
     v: int = SCHEMA_VERSION
 
 
+# --------------------------------------------------------------------------
+# Controller
+# --------------------------------------------------------------------------
+CtrlState = Literal["idle", "calibrating", "standing", "walking", "fallen", "no_sensors"]
+
+
+class Telemetry(Struct, kw_only=True, forbid_unknown_fields=True):
+    """Every internal signal of one controller tick (``<ns>/ctrl/telemetry``).
+
+    Ground-frame quantities (Fig. 8) are in the ground frame of this tick:
+    x forward along the support foot (double support: the mean heading),
+    origin on the sole (double support: the soles' midpoint). ``ground``
+    places that frame in the pattern's world (x, y, z m, yaw rad), and
+    ``world_from_pattern`` places the pattern in the session's world.
+    """
+
+    v: int = SCHEMA_VERSION
+    tick: Tick
+    t: float
+    reset_count: int = 0
+    state: str
+    reason: str | None = None
+    stabilizer: bool
+    pattern: str | None = None
+    pattern_t: float = 0.0
+    pattern_duration: float = 0.0
+    support: str
+    zmp_ref: Vec2
+    zmp_mod: Vec2
+    """p^d*, the modified ZMP of eq. (26) (clipped to the support polygon)."""
+    zmp_meas: Vec2 | None
+    com_ref: Vec2
+    com: Vec2
+    com_vel_ref: Vec2
+    com_vel: Vec2
+    capture_point: Vec2
+    cp_margin: float
+    """Distance of the capture point outside the support polygon, m (negative inside)."""
+    hull: list[Vec2]
+    """Support polygon, ground frame."""
+    f_ref_r: Vec3 | None
+    f_ref_l: Vec3 | None
+    f_r: Vec3
+    f_l: Vec3
+    tau_ref_r: Vec3 | None
+    """Right foot torque target (eq. 6/10-13), sole frame, about the sole point, N m."""
+    tau_ref_l: Vec3 | None
+    tau_r: Vec3
+    tau_l: Vec3
+    alpha: float | None
+    foot_r: Vec2
+    """Right foot damping outputs (dphi, dtheta), rad (eqs. 16-17)."""
+    foot_l: Vec2
+    z_ctrl: float
+    """Force difference control output, m (eq. 18)."""
+    pelvis_roll_ctrl: float
+    """phi_ctrl of eq. (21), rad."""
+    chest_mod: Vec2
+    """Chest posture modification (dphi_C, dtheta_C), rad (eqs. 1-2)."""
+    chest_rpy: Vec3
+    chest_rpy_ref: Vec3
+    pelvis_rpy: Vec3
+    """Estimated pelvis roll, pitch, yaw (Kalman filter), rad."""
+    pelvis_rpy_ref: Vec3
+    landing: Vec3 | None
+    gyro_bias: Vec3
+    K: Vec3
+    params_version: int
+    ground: Quat
+    world_from_pattern: Vec3
+    compute_s: float
+    """Wall time of this tick's computation, s."""
+    timing: dict[str, float]
+    latency_s: float
+    """Sensor message arrival to command publication, s."""
+    late_ticks: int
+    stale_sensors: int
+    duplicate_sensors: int
+    bad_messages: int
+    sensor_gaps: int
+
+
+class CtrlStatus(Struct, kw_only=True):
+    state: str
+    reason: str | None = None
+    stabilizer: bool = True
+    pattern: str | None = None
+    pattern_t: float = 0.0
+    pattern_duration: float = 0.0
+    tick: int = 0
+    params_version: int = 0
+    ticks_total: int = 0
+    sim_alive: bool = False
+    v: int = SCHEMA_VERSION
+
+
+class CtrlControlRequest(Struct, kw_only=True, forbid_unknown_fields=True):
+    """Request to the controller's queryable ``<ns>/ctrl/control``.
+
+    ``op``: ``status``; ``start`` (``pattern``: a built-in name, or
+    ``pattern_file``: a path on the controller's host, or ``pattern_csv``: the
+    file's text; ``overrides``: gait parameters such as ``steps``);
+    ``stop`` (stand at the next double support); ``stabilizer`` (``on``);
+    ``reset`` (back to idle: recalibrate and stand up again).
+    """
+
+    op: Literal["status", "start", "stop", "stabilizer", "reset"]
+    v: int = SCHEMA_VERSION
+    pattern: str | None = None
+    pattern_file: str | None = None
+    pattern_csv: str | None = None
+    overrides: dict[str, float] | None = None
+    on: bool | None = None
+
+
+class CtrlControlReply(Struct, kw_only=True):
+    ok: bool
+    error: str | None = None
+    status: CtrlStatus | None = None
+    v: int = SCHEMA_VERSION
+
+
 MESSAGE_TYPES: tuple[type[Struct], ...] = (
     Sensors,
     Command,
@@ -272,6 +394,10 @@ MESSAGE_TYPES: tuple[type[Struct], ...] = (
     Event,
     SimControlRequest,
     SimControlReply,
+    Telemetry,
+    CtrlStatus,
+    CtrlControlRequest,
+    CtrlControlReply,
 )
 """Every message type; the round-trip test walks this."""
 

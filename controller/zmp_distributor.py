@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .rotations import cross3
+
 from .geometry import closest_point, contains, project_on_line
 
 
@@ -86,7 +88,7 @@ def distribute(
 
     f_r = np.array([0.0, 0.0, alpha * weight])  # eq. (4)
     f_l = np.array([0.0, 0.0, (1.0 - alpha) * weight])  # eq. (5)
-    tau_0 = -np.cross(p_r - pz, f_r) - np.cross(p_l - pz, f_l)  # eq. (9)
+    tau_0 = -cross3(p_r - pz, f_r) - cross3(p_l - pz, f_l)  # eq. (9)
 
     if case == "right":
         tau_r, tau_l = tau_0, np.zeros(3)  # eq. (6) with alpha = 1

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .rotations import cross3
+
 G = 9.81
 
 
@@ -43,8 +45,8 @@ def sole_wrench(
     f_g = f_s - w_sole
     c = np.asarray(geom.sole_com)
     o = np.asarray(geom.sole_point)
-    t_about_sensor = t_s - np.cross(c, w_sole)
-    t_about_point = t_about_sensor - np.cross(o, f_g)
+    t_about_sensor = t_s - cross3(c, w_sole)
+    t_about_point = t_about_sensor - cross3(o, f_g)
     return f_g, t_about_point
 
 
@@ -61,7 +63,7 @@ def zmp_of_wrenches(
     T = np.zeros(3)
     for p, f, t in zip(points, forces, torques):
         F += f
-        T += np.cross(p, f) + t
+        T += cross3(p, f) + t
     if F[2] < fz_min:
         return None, float(F[2])
     return np.array([-T[1] / F[2], T[0] / F[2]]), float(F[2])

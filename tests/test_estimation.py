@@ -21,6 +21,8 @@ def imu_reading(R, w_body, lin_acc_world=np.zeros(3)):
 
 
 def test_kf_converges_from_wrong_initial_attitude():
+    """Standing still (at rest: the accelerometer is trusted), a wrong start and
+    a gyro bias are both corrected."""
     rng = np.random.default_rng(1)
     R_true = rpy(0.08, -0.12, 0.3)
     p = AttitudeParams()
@@ -28,7 +30,7 @@ def test_kf_converges_from_wrong_initial_attitude():
     bias = np.array([0.01, -0.008, 0.004])
     for _ in range(int(20 / DT)):
         gyro, acc = imu_reading(R_true, np.zeros(3))
-        s = attitude_step(s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p)
+        s = attitude_step(s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p, at_rest=True)
     r, pch, _ = rpy_of(s.rot)
     assert r == pytest.approx(0.08, abs=0.005) and pch == pytest.approx(-0.12, abs=0.005)
     assert s.bias[:2] == pytest.approx(bias[:2], abs=0.003)
@@ -40,13 +42,17 @@ def test_kf_tracks_a_tilting_body_with_horizontal_accelerations(hint):
     turning, while its pelvis accelerates horizontally as in walking (0.8 m/s^2
     peaks, which tilt the accelerometer's "up" by up to 0.08 rad), with a gyro
     bias. Error after 4 s: a fraction of that tilt without help, and tiny when
-    the expected acceleration is given (the controller gives the LIPM's)."""
+    the expected acceleration is given (the controller gives the LIPM's).
+    As in the controller, 2 s at rest first calibrate the filter."""
     rng = np.random.default_rng(2)
     p = AttitudeParams()
     R = np.eye(3)
     s = attitude_init(np.array([0, 0, G]), p)
     bias = np.array([0.002, -0.001, 0.0015])
     errs = []
+    for _ in range(int(2 / DT)):
+        gyro, acc = imu_reading(R, np.zeros(3))
+        s = attitude_step(s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p, at_rest=True)
     for k in range(int(12 / DT)):
         t = k * DT
         roll = 0.1 * math.sin(2 * math.pi * 1.0 * t)
