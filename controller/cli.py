@@ -187,7 +187,82 @@ def _controller_run(args: argparse.Namespace) -> int:
     return main(replace(cfg, controller=c), stop_on_signals())
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_sim_parser, _controller_parser, _gains_parser]
+# ---------------------------------------------------------------- liptrack run
+def _run_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run one scenario headless (lockstep) and print its figures",
+                       description="Start the emulator and the controller as separate processes talking over "
+                       "Zenoh in lockstep, play a scenario, and judge it from the emulator's ground truth.")
+    p.add_argument("--scenario", default="walk", choices=["stand", "walk", "turn", "pavement"])
+    p.add_argument("--stabilizer", choices=["on", "off"], default="on")
+    p.add_argument("--terrain", default="flat", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
+    p.add_argument("--push", action="append", default=[], metavar="AT_S:FX,FY,FZ:DUR_S",
+                   help="push the pelvis (N, world) at AT_S s after the pattern starts (repeatable)")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    p.add_argument("--duration", type=float, help="robot seconds after the pattern starts (default: pattern + 2 s)")
+    p.add_argument("--record", metavar="FILE.mcap", help="record the session to this MCAP file")
+    p.add_argument("--steps", type=int, help="number of steps of the walking pattern")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="controller parameter before the start, e.g. --set k_c=3 (repeatable)")
+    p.add_argument("--config", metavar="FILE")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+    p.set_defaults(func=_run_run, quiet=True)
+
+
+def parse_set(items: list[str]) -> dict[str, object]:
+    import json
+
+    out: dict[str, object] = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError(f"--set {it!r}: expected NAME=VALUE")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v
+    return out
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    import json
+
+    from simrobot.terrain import parse_terrain
+
+    from .run import RunOptions, parse_push, run_scenario
+
+    try:
+        parse_terrain(args.terrain)
+        pushes = [parse_push(s) for s in args.push]
+        gains = parse_set(args.set)
+    except ValueError as e:
+        print(f"liptrack run: {e}", file=sys.stderr)
+        return 2
+    opts = RunOptions(
+        scenario=args.scenario, stabilizer=args.stabilizer == "on", terrain=args.terrain, pushes=pushes,
+        seed=args.seed, duration=args.duration, record=args.record, config=args.config,
+        overrides={"steps": args.steps} if args.steps else {}, gains=gains, quiet=args.verbose == 0,
+    )
+    res = run_scenario(opts)
+    d = res.as_dict()
+    if args.json:
+        print(json.dumps(d))
+    else:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(title=f"liptrack run: {res.scenario}, stabilizer {'on' if res.stabilizer else 'off'}, {res.terrain}")
+        t.add_column("figure")
+        t.add_column("value", justify="right")
+        for k, v in d.items():
+            t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+        Console().print(t)
+    return 0 if res.ok else 1
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _sim_parser, _controller_parser, _run_parser, _gains_parser,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
