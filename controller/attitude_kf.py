@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotations import exp_so3, rpy, rpy_of, skew
+from .rotations import exp_so3, inv3, rpy, rpy_of, skew
 
 G = 9.81
 
@@ -77,18 +77,29 @@ def attitude_init(accel: np.ndarray, params: AttitudeParams, yaw: float = 0.0) -
 
 
 def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: AttitudeParams) -> AttitudeState:
-    """Propagate over ``dt`` s with the gyro reading (rad/s, pelvis frame)."""
+    """Propagate over ``dt`` s with the gyro reading (rad/s, pelvis frame).
+
+    F = [[dR^T, -I dt], [0, I]], P <- F P F^T + Q, written out by blocks.
+    """
     w = np.asarray(gyro, dtype=float) - state.bias
     dR = exp_so3(w * dt)
     R = state.rot @ dR
-    F = np.eye(6)
-    F[:3, :3] = dR.T
-    F[:3, 3:] = -np.eye(3) * dt
-    Q = np.zeros((6, 6))
-    Q[:3, :3] = np.eye(3) * (params.gyro_noise**2 * dt)
-    Q[3:, 3:] = np.eye(3) * (params.bias_walk**2 * dt)
-    P = F @ state.cov @ F.T + Q
-    return AttitudeState(R, state.bias, P)
+    P = state.cov
+    A = dR.T
+    P11, P12, P22 = P[:3, :3], P[:3, 3:], P[3:, 3:]
+    T1 = A @ P11 - dt * P12.T  # rows of F for the angle block times P
+    T2 = A @ P12 - dt * P22
+    Pn = np.empty((6, 6))
+    Pn[:3, :3] = T1 @ A.T - dt * T2
+    Pn[:3, 3:] = T2
+    Pn[3:, :3] = T2.T
+    Pn[3:, 3:] = P22
+    qa = params.gyro_noise**2 * dt
+    qb = params.bias_walk**2 * dt
+    for i in range(3):
+        Pn[i, i] += qa
+        Pn[3 + i, 3 + i] += qb
+    return AttitudeState(R, state.bias, Pn)
 
 
 def attitude_update(
@@ -102,28 +113,37 @@ def attitude_update(
 
     ``lin_acc_world``: the pelvis' expected linear acceleration (m/s^2) if known;
     ``at_rest``: the body is known to be still (trust the accelerometer).
+    H = [[h]x, 0] with h = R^T up, the predicted direction of the reading.
     """
     a = np.asarray(accel, dtype=float)
-    na = float(np.linalg.norm(a))
+    na = math.sqrt(float(a @ a))
     if na < 0.2 * G or na > 3.0 * G:
         return state  # free fall or a hard impact: no information on "up"
-    up_world = np.array([0.0, 0.0, G])
+    ux, uy, uz = 0.0, 0.0, G
     if lin_acc_world is not None:
-        up_world = up_world + np.asarray(lin_acc_world, dtype=float)
+        ux += float(lin_acc_world[0])
+        uy += float(lin_acc_world[1])
+        uz += float(lin_acc_world[2])
+    nu = math.sqrt(ux * ux + uy * uy + uz * uz)
     R = state.rot
-    h = R.T @ (up_world / np.linalg.norm(up_world))
+    h = R.T @ np.array([ux / nu, uy / nu, uz / nu])
     y = a / na
-    H = np.zeros((3, 6))
-    H[:, :3] = skew(h)
+    Sk = skew(h)
     base = params.accel_dir_noise_rest if at_rest else params.accel_dir_noise
     sigma = base + params.accel_dyn_gain * abs(na / G - 1.0)
-    S = H @ state.cov @ H.T + np.eye(3) * sigma**2
-    K = state.cov @ H.T @ np.linalg.solve(S, np.eye(3))
+    P = state.cov
+    PHt = P[:, :3] @ Sk.T  # (6, 3) = P H^T
+    S = Sk @ PHt[:3]
+    s2 = sigma * sigma
+    S[0, 0] += s2
+    S[1, 1] += s2
+    S[2, 2] += s2
+    K = PHt @ inv3(S)
     dx = K @ (y - h)
     R_new = _orthonormalize(R @ exp_so3(dx[:3]))
-    IKH = np.eye(6) - K @ H
-    P = IKH @ state.cov @ IKH.T + K @ (np.eye(3) * sigma**2) @ K.T
-    return AttitudeState(R_new, state.bias + dx[3:], 0.5 * (P + P.T))
+    Pn = P - K @ PHt.T  # (I - K H) P
+    Pn = 0.5 * (Pn + Pn.T)
+    return AttitudeState(R_new, state.bias + dx[3:], Pn)
 
 
 def _orthonormalize(R: np.ndarray) -> np.ndarray:

@@ -260,8 +260,73 @@ def _run_run(args: argparse.Namespace) -> int:
     return 0 if res.ok else 1
 
 
+# ------------------------------------------------------------ liptrack pattern
+def _pattern_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pattern", help="generate, save and check walking patterns",
+                       description="Generate a built-in walking pattern (stand, walk, turn, pavement) and write "
+                       "it in the liptrack-pattern CSV format, or check a pattern file.")
+    p.add_argument("name", nargs="?", help="built-in pattern: stand, walk, turn, pavement")
+    p.add_argument("--out", metavar="FILE", help="write the pattern here (CSV)")
+    p.add_argument("--check", metavar="FILE", help="check this pattern file instead")
+    for opt, typ, hlp in (("steps", int, "number of steps"), ("step-length", float, "m"),
+                          ("step-period", float, "s"), ("double-support-ratio", float, "0..1"),
+                          ("step-width", float, "m"), ("foot-height", float, "m"), ("turn-deg", float, "deg")):
+        p.add_argument(f"--{opt}", type=typ, help=hlp)
+    p.add_argument("--duration", type=float, help="stand: length, s")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_pattern_run)
+
+
+def _pattern_run(args: argparse.Namespace) -> int:
+    import json
+
+    from .kinematics import Kinematics
+    from .pattern import BUILTIN
+    from .pattern_check import check_pattern
+    from .pattern_io import PatternFileError, builtin_cached, load_csv, save_csv
+
+    kin = Kinematics()
+    if args.check:
+        try:
+            pat = load_csv(args.check)
+        except PatternFileError as e:
+            print(f"liptrack pattern: {e}", file=sys.stderr)
+            return 2
+    else:
+        if args.name not in BUILTIN:
+            print(f"liptrack pattern: give a built-in name ({', '.join(BUILTIN)}) or --check FILE", file=sys.stderr)
+            return 2
+        ov = {k: getattr(args, k) for k in ("steps", "step_length", "step_period", "double_support_ratio",
+                                            "step_width", "foot_height", "turn_deg") if getattr(args, k) is not None}
+        try:
+            pat = builtin_cached(args.name, kin, duration_s=args.duration, **ov)
+        except ValueError as e:
+            print(f"liptrack pattern: {e}", file=sys.stderr)
+            return 2
+        if args.out:
+            save_csv(pat, args.out)
+    rep = check_pattern(pat, kin)
+    d = rep.as_dict()
+    d["duration_s"] = pat.duration
+    d["steps"] = len(pat.footsteps)
+    if args.out:
+        d["file"] = args.out
+    if args.json:
+        print(json.dumps(d))
+    else:
+        print(f"{pat.name}: {pat.n} samples ({pat.duration:.2f} s), {len(pat.footsteps)} steps"
+              + (f", written to {args.out}" if args.out else ""))
+        print(f"  ZMP margin in the support polygon: {rep.zmp_min_margin_m * 1000:.1f} mm (min)")
+        print(f"  LIPM equation error: max {rep.lipm_max_err_m * 1000:.1f} mm, rms {rep.lipm_rms_err_m * 1000:.1f} mm")
+        print(f"  whole-body ZMP error: max {rep.multibody_max_err_m * 1000:.1f} mm, "
+              f"rms {rep.multibody_rms_err_m * 1000:.1f} mm")
+        print(f"  lowest sole corner: {rep.floor_min_z_m * 1000:.2f} mm; FK error {rep.fk_max_err:.1e}")
+        print("  OK" if rep.ok else "  FAILED: " + "; ".join(rep.failures))
+    return 0 if rep.ok else 1
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _sim_parser, _controller_parser, _run_parser, _gains_parser,
+    _sim_parser, _controller_parser, _run_parser, _pattern_parser, _gains_parser,
 ]
 
 

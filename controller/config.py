@@ -113,7 +113,7 @@ class SimConfig:
     """No command for this long (wall clock in realtime) -> servos hold."""
     republish_s: float = 0.05
     """Lockstep: while waiting for a command, republish the sensors this often (s)."""
-    settle_s: float = 1.0
+    settle_s: float = 3.0
     """After a reset, simulate this long holding the stand posture before tick 0,
     so the robot starts at rest on the floor (s)."""
     status_period_s: float = 0.1

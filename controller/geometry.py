@@ -14,18 +14,33 @@ def rectangle(center: np.ndarray, yaw: float, x_range: tuple[float, float], y_ra
     """The CCW corners of a rectangle [x_range] x [y_range] in a frame at
     ``center`` (x, y) turned by ``yaw`` (rad)."""
     c, s = math.cos(yaw), math.sin(yaw)
-    corners = np.array(
-        [[x_range[0], y_range[0]], [x_range[1], y_range[0]], [x_range[1], y_range[1]], [x_range[0], y_range[1]]]
-    )
-    R = np.array([[c, -s], [s, c]])
-    return corners @ R.T + np.asarray(center, dtype=float)[:2]
+    cx, cy = float(center[0]), float(center[1])
+    out = []
+    for x, y in ((x_range[0], y_range[0]), (x_range[1], y_range[0]), (x_range[1], y_range[1]), (x_range[0], y_range[1])):
+        out.append((cx + c * x - s * y, cy + s * x + c * y))
+    return np.array(out)
 
 
-def convex_hull(points: np.ndarray) -> np.ndarray:
+def convex_hull(points: np.ndarray | list) -> np.ndarray:
     """Convex hull (CCW, no collinear points) of (N, 2) points: Andrew's monotone chain."""
-    pts = sorted({(round(float(p[0]), 12), round(float(p[1]), 12)) for p in points})
+    return np.array(convex_hull_pts(points), dtype=float).reshape(-1, 2)
+
+
+def rectangle_pts(cx: float, cy: float, yaw: float, x_range: tuple[float, float],
+                  y_range: tuple[float, float]) -> list[tuple[float, float]]:
+    """:func:`rectangle` as a list of (x, y) tuples (for the per-tick hot path)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [(cx + c * x - s * y, cy + s * x + c * y)
+            for x, y in ((x_range[0], y_range[0]), (x_range[1], y_range[0]), (x_range[1], y_range[1]),
+                         (x_range[0], y_range[1]))]
+
+
+def convex_hull_pts(points: np.ndarray | list) -> list[tuple[float, float]]:
+    """:func:`convex_hull` on and to a list of (x, y) tuples."""
+    raw = points.tolist() if isinstance(points, np.ndarray) else points
+    pts = sorted({(float(p[0]), float(p[1])) for p in raw})
     if len(pts) <= 2:
-        return np.array(pts, dtype=float).reshape(-1, 2)
+        return pts
 
     def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -40,22 +55,28 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
+    return lower[:-1] + upper[:-1]
+
+
+def _pts(poly: np.ndarray | list) -> list:
+    return poly.tolist() if isinstance(poly, np.ndarray) else poly
 
 
 def signed_distance(poly: np.ndarray, p: np.ndarray) -> float:
     """Distance from ``p`` to the polygon's boundary: negative inside, positive outside."""
-    d = math.sqrt(_closest(poly, p)[1])
-    return -d if contains(poly, p) else d
+    P = _pts(poly)
+    d = math.sqrt(_closest(P, p)[1])
+    return -d if contains(P, p) else d
 
 
 def contains(poly: np.ndarray, p: np.ndarray, margin: float = 0.0) -> bool:
     """True if ``p`` is inside the CCW convex polygon (or within ``margin`` m outside)."""
-    n = len(poly)
+    P = _pts(poly)
+    n = len(P)
     x, y = float(p[0]), float(p[1])
     for i in range(n):
-        ax, ay = poly[i]
-        bx, by = poly[(i + 1) % n]
+        ax, ay = P[i]
+        bx, by = P[(i + 1) % n]
         ex, ey = bx - ax, by - ay
         cr = ex * (y - ay) - ey * (x - ax)
         if cr < 0:
@@ -67,28 +88,28 @@ def contains(poly: np.ndarray, p: np.ndarray, margin: float = 0.0) -> bool:
 
 def closest_point(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The point of the polygon (boundary or inside) closest to ``p``."""
-    if contains(poly, p):
-        return np.asarray(p[:2], dtype=float).copy()
-    return _closest(poly, p)[0]
+    P = _pts(poly)
+    if contains(P, p):
+        return np.array([float(p[0]), float(p[1])])
+    return _closest(P, p)[0]
 
 
-def _closest(poly: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
-    best = None
+def _closest(P: list, p: np.ndarray) -> tuple[np.ndarray, float]:
+    best = (0.0, 0.0)
     best_d2 = math.inf
-    n = len(poly)
+    n = len(P)
     px, py = float(p[0]), float(p[1])
     for i in range(n):
-        a = poly[i]
-        b = poly[(i + 1) % n]
-        ex, ey = b[0] - a[0], b[1] - a[1]
+        ax, ay = P[i]
+        bx, by = P[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
         L2 = ex * ex + ey * ey
-        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((px - a[0]) * ex + (py - a[1]) * ey) / L2))
-        cx, cy = a[0] + t * ex, a[1] + t * ey
+        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((px - ax) * ex + (py - ay) * ey) / L2))
+        cx, cy = ax + t * ex, ay + t * ey
         d2 = (px - cx) ** 2 + (py - cy) ** 2
         if d2 < best_d2:
             best_d2 = d2
             best = (cx, cy)
-    assert best is not None
     return np.array(best), best_d2
 
 

@@ -181,7 +181,8 @@ class Kinematics:
         intersecting hip and ankle axes, as in Kajita's textbook) and of the
         waist (yaw-pitch-roll from the chest's orientation relative to the
         pelvis). Returns (joints, clamped): joint limits are enforced by
-        clipping, and ``clamped`` says whether any limit was active. A foot out
+        clipping, and ``clamped`` says whether a joint limit or the leg's
+        reach was active. A foot out
         of reach gives the stretched leg pointing at it (the knee at its limit),
         never a NaN.
         """
@@ -190,6 +191,7 @@ class Kinematics:
         joints = np.array(joints_init, dtype=float)
         Rb, pb = target.rot_b, target.p_b
         A, Bl = self._thigh, self._shank
+        out_of_reach = False
         for side, sl, ps, Rf in (("r", LEG_R, target.p_r, target.rot_r), ("l", LEG_L, target.p_l, target.rot_l)):
             hip = pb + Rb @ self._hip[side]
             ankle = ps + Rf @ self._ankle_to_sole[side]
@@ -197,7 +199,9 @@ class Kinematics:
             C = float(np.sqrt(r @ r))
             cmax = (A + Bl) * (1.0 - 1e-9)
             cmin = abs(A - Bl) + 1e-6
-            C = min(max(C, cmin), cmax)
+            if not cmin <= C <= cmax:
+                out_of_reach = True
+                C = min(max(C, cmin), cmax)
             c5 = (A * A + Bl * Bl - C * C) / (2.0 * A * Bl)
             knee = math.pi - math.acos(min(1.0, max(-1.0, c5)))
             alpha = math.asin(min(1.0, max(-1.0, A * math.sin(math.pi - knee) / C)))
@@ -217,7 +221,7 @@ class Kinematics:
         clamped = bool(np.any(sub < lo - 1e-12) or np.any(sub > hi + 1e-12))
         if clamped:
             joints[IK_JOINTS] = np.clip(sub, lo, hi)
-        return joints, clamped
+        return joints, clamped or out_of_reach
 
     def ik_numeric(
         self,

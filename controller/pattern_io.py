@@ -248,6 +248,15 @@ def load_npz(path: Path) -> Pattern:
 GENERATOR_VERSION = "1"
 
 
+def _generator_source_hash() -> str:
+    """The cache is keyed by the generator's own source too: edit it, regenerate."""
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for name in ("pattern.py", "preview.py", "footsteps.py", "kinematics.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
 def builtin_cached(name: str, kin: Any, dt: float = 0.005, duration_s: float | None = None,
                    use_cache: bool = True, **overrides: Any) -> Pattern:
     """A built-in pattern, from the cache when it was generated before with the
@@ -261,7 +270,7 @@ def builtin_cached(name: str, kin: Any, dt: float = 0.005, duration_s: float | N
         raise ValueError(f"unknown pattern {name!r}; built-in: {', '.join(BUILTIN_GAITS)}")
     gait = replace(BUILTIN_GAITS[name], **overrides)
     params = {"gait": asdict(gait), "dt": dt, "duration_s": duration_s}
-    key = cache_key(name, params, Path(ROBOT_XML).read_bytes(), GENERATOR_VERSION)
+    key = cache_key(name, params, Path(ROBOT_XML).read_bytes(), GENERATOR_VERSION + _generator_source_hash())
     path = cache_dir() / f"{name}-{key}.npz"
     if use_cache and path.exists():
         try:

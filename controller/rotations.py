@@ -101,12 +101,41 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(w: np.ndarray) -> np.ndarray:
-    """Rotation matrix exp([w]x) of a rotation vector w (rad)."""
-    th = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    K = skew(w)
-    if th < 1e-9:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (math.sin(th) / th) * K + ((1 - math.cos(th)) / (th * th)) * K @ K
+    """Rotation matrix exp([w]x) of a rotation vector w (rad) (Rodrigues)."""
+    x, y, z = float(w[0]), float(w[1]), float(w[2])
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-18:
+        a, b = 1.0, 0.5
+    else:
+        th = math.sqrt(th2)
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / th2
+    return np.array(
+        [
+            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
+
+
+def inv3(M: np.ndarray) -> np.ndarray:
+    """Inverse of a 3x3 matrix by cofactors (much faster than np.linalg.inv here)."""
+    a, b, c = float(M[0, 0]), float(M[0, 1]), float(M[0, 2])
+    d, e, f = float(M[1, 0]), float(M[1, 1]), float(M[1, 2])
+    g, h, i = float(M[2, 0]), float(M[2, 1]), float(M[2, 2])
+    A, B, C = e * i - f * h, -(d * i - f * g), d * h - e * g
+    det = a * A + b * B + c * C
+    if det == 0.0:
+        raise np.linalg.LinAlgError("singular 3x3 matrix")
+    r = 1.0 / det
+    return np.array(
+        [
+            [A * r, -(b * i - c * h) * r, (b * f - c * e) * r],
+            [B * r, (a * i - c * g) * r, -(a * f - c * d) * r],
+            [C * r, -(a * h - b * g) * r, (a * e - b * d) * r],
+        ]
+    )
 
 
 def wrap_angle(a: float) -> float:

@@ -32,7 +32,7 @@ from .com_estimator import ComEstimator, ComEstimatorParams, reframe
 from .foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step, modified_foot_rotation
 from .force_difference import ForceDiffParams, force_difference_step, modified_pelvis_rotation, pelvis_roll
 from .gains import Gains, Thresholds
-from .geometry import closest_point, contains, convex_hull, rectangle, signed_distance
+from .geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
 from .ground_frame import GroundFrame, ground_frame, relative
 from .kinematics import Frames, Kinematics
 from .landing import LandingParams, LandingState, landing_step
@@ -220,17 +220,19 @@ class Stabilizer:
         # support polygon (measured feet in contact per the pattern's phase)
         yaw_r = math.atan2(Rr_g[1, 0], Rr_g[0, 0])
         yaw_l = math.atan2(Rl_g[1, 0], Rl_g[0, 0])
-        poly_r = rectangle(pr_g, yaw_r, SOLE_X, SOLE_Y) if support in ("double", "right") else None
-        poly_l = rectangle(pl_g, yaw_l, SOLE_X, SOLE_Y) if support in ("double", "left") else None
-        polys = [p for p in (poly_r, poly_l) if p is not None]
-        hull = convex_hull(np.vstack(polys)) if len(polys) > 1 else polys[0]
+        poly_r = rectangle_pts(pr_g[0], pr_g[1], yaw_r, SOLE_X, SOLE_Y) if support in ("double", "right") else None
+        poly_l = rectangle_pts(pl_g[0], pl_g[1], yaw_l, SOLE_X, SOLE_Y) if support in ("double", "left") else None
+        if poly_r is not None and poly_l is not None:
+            hull = convex_hull_pts(poly_r + poly_l)
+        else:
+            hull = poly_r if poly_r is not None else poly_l
         cp = c + cd / self.omega  # capture point
         # for the fall check, the polygon also holds the next foothold
         cp_hull = hull
         if ref.next_foot is not None:
             nf = G_d.to_local(ref.next_foot[0])
             nyaw = ref.next_foot[1] - G_d.yaw
-            cp_hull = convex_hull(np.vstack([hull, rectangle(nf, nyaw, SOLE_X, SOLE_Y)]))
+            cp_hull = convex_hull_pts(hull + rectangle_pts(nf[0], nf[1], nyaw, SOLE_X, SOLE_Y))
         t2 = time.perf_counter()
 
         # ---- 2. CoM/ZMP layer: eq. (26) --------------------------------------

@@ -1,0 +1,24 @@
+"""Shared fixtures. Heavy objects (kinematics, patterns) are built once per session."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+# patterns generated during the tests go to a private cache
+os.environ.setdefault("LIPTRACK_CACHE", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "liptrack"))
+
+
+@pytest.fixture(scope="session")
+def kin():
+    from controller.kinematics import Kinematics
+
+    return Kinematics()
+
+
+@pytest.fixture(scope="session")
+def patterns(kin):
+    from controller.pattern_io import builtin_cached
+
+    return {n: builtin_cached(n, kin) for n in ("stand", "walk", "turn", "pavement")}

@@ -1,0 +1,121 @@
+"""Helpers for integration tests: services as subprocesses on a private port and namespace."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from typing import Any
+
+import zenoh
+
+from controller import wire
+from controller.config import NetworkConfig
+from controller.net import open_session
+from controller.run import free_port
+
+
+class Net:
+    """A private robot namespace and meeting endpoint for one test."""
+
+    def __init__(self) -> None:
+        self.robot = "t" + uuid.uuid4().hex[:8]
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.keys = wire.Keys(self.robot)
+        self.args = ["--robot", self.robot, "--endpoint", self.endpoint]
+        self.config = NetworkConfig(robot=self.robot, endpoint=self.endpoint)
+
+
+def spawn(module_args: list[str], quiet: bool = True) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", *module_args], env=env,
+                            stdout=subprocess.DEVNULL if quiet else None,
+                            stderr=subprocess.PIPE if quiet else None, start_new_session=True)
+
+
+def stop(p: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 5.0) -> float:
+    """Signal a process and wait; returns the seconds it took to exit."""
+    t0 = time.monotonic()
+    if p.poll() is None:
+        p.send_signal(sig)
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+            raise
+    return time.monotonic() - t0
+
+
+@contextlib.contextmanager
+def services(*procs: subprocess.Popen) -> Iterator[None]:
+    try:
+        yield
+    finally:
+        for p in procs:
+            try:
+                stop(p)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+class Collector:
+    """Subscribes to a key and keeps decoded messages (thread-safe)."""
+
+    def __init__(self, session: zenoh.Session, key: str, type_: type) -> None:
+        self.type = type_
+        self.items: list[Any] = []
+        self.raw: list[bytes] = []
+        self.lock = threading.Lock()
+        self.sub = session.declare_subscriber(key, self._cb)
+
+    def _cb(self, sample: zenoh.Sample) -> None:
+        b = sample.payload.to_bytes()
+        try:
+            m = wire.decode(b, self.type)
+        except wire.WireError:
+            return
+        with self.lock:
+            self.items.append(m)
+            self.raw.append(b)
+
+    def snapshot(self) -> list[Any]:
+        with self.lock:
+            return list(self.items)
+
+    def wait(self, pred, timeout: float = 30.0) -> Any:
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for m in self.snapshot()[::-1]:
+                if pred(m):
+                    return m
+            time.sleep(0.01)
+        raise TimeoutError(f"no message matching on {self.type.__name__} within {timeout} s")
+
+
+def client(net: Net) -> zenoh.Session:
+    return open_session(net.config, listen=False)
+
+
+def query(session: zenoh.Session, key: str, payload: bytes | None, timeout: float = 10.0) -> bytes:
+    kw = {} if payload is None else {"payload": payload}
+    for r in session.get(key, timeout=timeout, **kw):
+        if r.ok is not None:
+            return r.ok.payload.to_bytes()
+    raise TimeoutError(f"no reply from {key}")
+
+
+def wait_alive(session: zenoh.Session, key: str, timeout: float = 30.0) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        for r in session.liveliness().get(key, timeout=1.0):
+            if r.ok is not None:
+                return
+        time.sleep(0.05)
+    raise TimeoutError(f"{key} not alive within {timeout} s")
