@@ -48,7 +48,10 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", help="robot name: keys under liptrack/<robot>")
     p.add_argument("--endpoint", metavar="LOCATOR", help="Zenoh meeting endpoint (default tcp/127.0.0.1:7447)")
     p.add_argument(
-        "--connect", metavar="LOCATOR", action="append", default=[],
+        "--connect",
+        metavar="LOCATOR",
+        action="append",
+        default=[],
         help="also connect to this Zenoh endpoint, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
     )
     p.add_argument("-v", "--verbose", action="count", default=0)
@@ -70,9 +73,12 @@ def config_from_args(args: argparse.Namespace) -> Config:
 
 # ---------------------------------------------------------------- liptrack sim
 def _sim_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sim", help="run the robot emulator (MuJoCo) on Zenoh",
-                       description="Run the HRP-4C-class robot emulator, serving sensors and taking "
-                       "joint commands over Zenoh at a fixed 5 ms tick.")
+    p = sub.add_parser(
+        "sim",
+        help="run the robot emulator (MuJoCo) on Zenoh",
+        description="Run the HRP-4C-class robot emulator, serving sensors and taking "
+        "joint commands over Zenoh at a fixed 5 ms tick.",
+    )
     add_common(p)
     p.add_argument("--mode", choices=["lockstep", "realtime"], help="tick mode (default from config: lockstep)")
     p.add_argument("--terrain", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
@@ -162,9 +168,12 @@ def _gains_run(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------- liptrack controller
 def _controller_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("controller", help="run the stabilizer daemon on Zenoh",
-                       description="Run the controller daemon: the three-layer stabilizer of Kajita et al. "
-                       "(2010) answering every sensor tick of the robot with a joint command.")
+    p = sub.add_parser(
+        "controller",
+        help="run the stabilizer daemon on Zenoh",
+        description="Run the controller daemon: the three-layer stabilizer of Kajita et al. "
+        "(2010) answering every sensor tick of the robot with a joint command.",
+    )
     add_common(p)
     p.add_argument("--mode", choices=["lockstep", "realtime"], help="lockstep (default) or realtime supervision")
     p.add_argument("--stabilizer", choices=["on", "off"], help="stabilizer on (default) or open loop")
@@ -189,20 +198,33 @@ def _controller_run(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- liptrack run
 def _run_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="run one scenario headless (lockstep) and print its figures",
-                       description="Start the emulator and the controller as separate processes talking over "
-                       "Zenoh in lockstep, play a scenario, and judge it from the emulator's ground truth.")
+    p = sub.add_parser(
+        "run",
+        help="run one scenario headless (lockstep) and print its figures",
+        description="Start the emulator and the controller as separate processes talking over "
+        "Zenoh in lockstep, play a scenario, and judge it from the emulator's ground truth.",
+    )
     p.add_argument("--scenario", default="walk", choices=["stand", "walk", "turn", "pavement"])
     p.add_argument("--stabilizer", choices=["on", "off"], default="on")
     p.add_argument("--terrain", default="flat", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
-    p.add_argument("--push", action="append", default=[], metavar="AT_S:FX,FY,FZ:DUR_S",
-                   help="push the pelvis (N, world) at AT_S s after the pattern starts (repeatable)")
+    p.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        metavar="AT_S:FX,FY,FZ:DUR_S",
+        help="push the pelvis (N, world) at AT_S s after the pattern starts (repeatable)",
+    )
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     p.add_argument("--duration", type=float, help="robot seconds after the pattern starts (default: pattern + 2 s)")
     p.add_argument("--record", metavar="FILE.mcap", help="record the session to this MCAP file")
     p.add_argument("--steps", type=int, help="number of steps of the walking pattern")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="controller parameter before the start, e.g. --set k_c=3 (repeatable)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="controller parameter before the start, e.g. --set k_c=3 (repeatable)",
+    )
     p.add_argument("--config", metavar="FILE")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("-v", "--verbose", action="count", default=0)
@@ -239,9 +261,17 @@ def _run_run(args: argparse.Namespace) -> int:
         print(f"liptrack run: {e}", file=sys.stderr)
         return 2
     opts = RunOptions(
-        scenario=args.scenario, stabilizer=args.stabilizer == "on", terrain=args.terrain, pushes=pushes,
-        seed=args.seed, duration=args.duration, record=args.record, config=args.config,
-        overrides={"steps": args.steps} if args.steps else {}, gains=gains, quiet=args.verbose == 0,
+        scenario=args.scenario,
+        stabilizer=args.stabilizer == "on",
+        terrain=args.terrain,
+        pushes=pushes,
+        seed=args.seed,
+        duration=args.duration,
+        record=args.record,
+        config=args.config,
+        overrides={"steps": args.steps} if args.steps else {},
+        gains=gains,
+        quiet=args.verbose == 0,
     )
     res = run_scenario(opts)
     d = res.as_dict()
@@ -262,15 +292,24 @@ def _run_run(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------ liptrack pattern
 def _pattern_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("pattern", help="generate, save and check walking patterns",
-                       description="Generate a built-in walking pattern (stand, walk, turn, pavement) and write "
-                       "it in the liptrack-pattern CSV format, or check a pattern file.")
+    p = sub.add_parser(
+        "pattern",
+        help="generate, save and check walking patterns",
+        description="Generate a built-in walking pattern (stand, walk, turn, pavement) and write "
+        "it in the liptrack-pattern CSV format, or check a pattern file.",
+    )
     p.add_argument("name", nargs="?", help="built-in pattern: stand, walk, turn, pavement")
     p.add_argument("--out", metavar="FILE", help="write the pattern here (CSV)")
     p.add_argument("--check", metavar="FILE", help="check this pattern file instead")
-    for opt, typ, hlp in (("steps", int, "number of steps"), ("step-length", float, "m"),
-                          ("step-period", float, "s"), ("double-support-ratio", float, "0..1"),
-                          ("step-width", float, "m"), ("foot-height", float, "m"), ("turn-deg", float, "deg")):
+    for opt, typ, hlp in (
+        ("steps", int, "number of steps"),
+        ("step-length", float, "m"),
+        ("step-period", float, "s"),
+        ("double-support-ratio", float, "0..1"),
+        ("step-width", float, "m"),
+        ("foot-height", float, "m"),
+        ("turn-deg", float, "deg"),
+    ):
         p.add_argument(f"--{opt}", type=typ, help=hlp)
     p.add_argument("--duration", type=float, help="stand: length, s")
     p.add_argument("--json", action="store_true")
@@ -296,8 +335,19 @@ def _pattern_run(args: argparse.Namespace) -> int:
         if args.name not in BUILTIN:
             print(f"liptrack pattern: give a built-in name ({', '.join(BUILTIN)}) or --check FILE", file=sys.stderr)
             return 2
-        ov = {k: getattr(args, k) for k in ("steps", "step_length", "step_period", "double_support_ratio",
-                                            "step_width", "foot_height", "turn_deg") if getattr(args, k) is not None}
+        ov = {
+            k: getattr(args, k)
+            for k in (
+                "steps",
+                "step_length",
+                "step_period",
+                "double_support_ratio",
+                "step_width",
+                "foot_height",
+                "turn_deg",
+            )
+            if getattr(args, k) is not None
+        }
         try:
             pat = builtin_cached(args.name, kin, duration_s=args.duration, **ov)
         except ValueError as e:
@@ -314,19 +364,27 @@ def _pattern_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(d))
     else:
-        print(f"{pat.name}: {pat.n} samples ({pat.duration:.2f} s), {len(pat.footsteps)} steps"
-              + (f", written to {args.out}" if args.out else ""))
+        print(
+            f"{pat.name}: {pat.n} samples ({pat.duration:.2f} s), {len(pat.footsteps)} steps"
+            + (f", written to {args.out}" if args.out else "")
+        )
         print(f"  ZMP margin in the support polygon: {rep.zmp_min_margin_m * 1000:.1f} mm (min)")
         print(f"  LIPM equation error: max {rep.lipm_max_err_m * 1000:.1f} mm, rms {rep.lipm_rms_err_m * 1000:.1f} mm")
-        print(f"  whole-body ZMP error: max {rep.multibody_max_err_m * 1000:.1f} mm, "
-              f"rms {rep.multibody_rms_err_m * 1000:.1f} mm")
+        print(
+            f"  whole-body ZMP error: max {rep.multibody_max_err_m * 1000:.1f} mm, "
+            f"rms {rep.multibody_rms_err_m * 1000:.1f} mm"
+        )
         print(f"  lowest sole corner: {rep.floor_min_z_m * 1000:.2f} mm; FK error {rep.fk_max_err:.1e}")
         print("  OK" if rep.ok else "  FAILED: " + "; ".join(rep.failures))
     return 0 if rep.ok else 1
 
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _sim_parser, _controller_parser, _run_parser, _pattern_parser, _gains_parser,
+    _sim_parser,
+    _controller_parser,
+    _run_parser,
+    _pattern_parser,
+    _gains_parser,
 ]
 
 

@@ -117,9 +117,7 @@ def _convert_dataclass(cls: Any, raw: Any, path: str) -> Any:
     unknown = sorted(set(raw) - set(fields))
     if unknown:
         sub = f"{path}." if path else ""
-        raise ConfigError(
-            f"{sub}{unknown[0]}: unknown key (known: {', '.join(sorted(fields))})"
-        )
+        raise ConfigError(f"{sub}{unknown[0]}: unknown key (known: {', '.join(sorted(fields))})")
     kwargs = {}
     for name, f in fields.items():
         sub = f"{path}.{name}" if path else name

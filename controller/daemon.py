@@ -105,8 +105,13 @@ class Core:
 
     def set_state(self, state: str, tick: int, reason: str | None = None) -> None:
         if state != self.state:
-            self.event("state", f"{self.state} -> {state}" + (f": {reason}" if reason else ""),
-                       state=state, previous=self.state, reason=reason)
+            self.event(
+                "state",
+                f"{self.state} -> {state}" + (f": {reason}" if reason else ""),
+                state=state,
+                previous=self.state,
+                reason=reason,
+            )
             self.state = state
             self.state_t0 = tick
         self.reason = reason
@@ -116,15 +121,19 @@ class Core:
         k = min(max(k, 0), p.n - 1)
         nxt = None if standing else p.next_foothold(k)
         return Reference(
-            p.frames(k), p.joints[k], p.zmp[k], p.com[k],
+            p.frames(k),
+            p.joints[k],
+            p.zmp[k],
+            p.com[k],
             np.zeros(3) if standing else p.com_vel[k],
             "double" if standing else SUPPORT_NAMES[int(p.support[k])],
             None if standing else p.swing_progress(k),
             nxt,
         )
 
-    def request_start(self, name: str | None, file: str | None, csv_text: str | None,
-                      overrides: dict[str, float] | None) -> str:
+    def request_start(
+        self, name: str | None, file: str | None, csv_text: str | None, overrides: dict[str, float] | None
+    ) -> str:
         """Queue a pattern; it starts once standing has settled. Returns a message."""
         if self.state == "fallen":
             raise ValueError("the robot has fallen: reset first")
@@ -257,12 +266,19 @@ class Core:
         self._check_fall(tick)
         if self.state == "walking":
             end = self.k >= p.n - 1
-            stop_here = self.stop_requested and int(p.support[self.k]) == 0 and (
-                self.k + 1 < p.n and int(p.support[self.k + 1]) == 0)
+            stop_here = (
+                self.stop_requested
+                and int(p.support[self.k]) == 0
+                and (self.k + 1 < p.n and int(p.support[self.k + 1]) == 0)
+            )
             if end or stop_here:
                 self.stand_ref = self.ref_of(p, self.k, standing=True)
-                self.event("pattern_end", f"{p.name} {'stopped' if stop_here and not end else 'done'} at "
-                           f"t = {p.t[self.k]:.2f} s", pattern=p.name, steps=p.steps_completed(self.k))
+                self.event(
+                    "pattern_end",
+                    f"{p.name} {'stopped' if stop_here and not end else 'done'} at t = {p.t[self.k]:.2f} s",
+                    pattern=p.name,
+                    steps=p.steps_completed(self.k),
+                )
                 self.stop_requested = False
                 self.set_state("standing", tick)
             else:
@@ -296,13 +312,19 @@ class Core:
             yaw = mean_yaw(yaw_of(fr.rot_r), yaw_of(fr.rot_l))
             wx, wy, wyaw = self.world_from_pattern
             cz, sz = math.cos(wyaw), math.sin(wyaw)
-            self.world_from_pattern = np.array([wx + cz * mid[0] - sz * mid[1], wy + sz * mid[0] + cz * mid[1],
-                                                wyaw + yaw])
+            self.world_from_pattern = np.array(
+                [wx + cz * mid[0] - sz * mid[1], wy + sz * mid[0] + cz * mid[1], wyaw + yaw]
+            )
         self.pattern = pat
         self.k = 0
         self.set_state("walking", tick)
-        self.event("pattern_start", f"{pat.name}: {pat.duration:.1f} s, {len(pat.footsteps)} steps",
-                   pattern=pat.name, duration_s=pat.duration, steps=len(pat.footsteps))
+        self.event(
+            "pattern_start",
+            f"{pat.name}: {pat.duration:.1f} s, {len(pat.footsteps)} steps",
+            pattern=pat.name,
+            duration_s=pat.duration,
+            steps=len(pat.footsteps),
+        )
 
     def _check_fall(self, tick: int) -> None:
         why = self.stab.fall_reason()
@@ -316,41 +338,78 @@ class Core:
         return cmd
 
     # ------------------------------------------------------------ telemetry
-    def telemetry(self, s: wire.Sensors, compute_s: float, latency_s: float, counters: dict[str, int]) -> wire.Telemetry:
+    def telemetry(
+        self, s: wire.Sensors, compute_s: float, latency_s: float, counters: dict[str, int]
+    ) -> wire.Telemetry:
         L = self.stab.log
         p = self.pattern
         gd = L.get("ground", (0.0, 0.0, 0.0, 0.0))
         return wire.Telemetry(
-            tick=s.tick, t=s.t, reset_count=s.reset_count, state=self.state, reason=self.reason,
+            tick=s.tick,
+            t=s.t,
+            reset_count=s.reset_count,
+            state=self.state,
+            reason=self.reason,
             stabilizer=bool(self.params.gains.stabilizer),
             pattern=p.name if (p is not None and self.state == "walking") else None,
             pattern_t=float(p.t[min(self.k, p.n - 1)]) if (p is not None and self.state == "walking") else 0.0,
             pattern_duration=p.duration if (p is not None and self.state == "walking") else 0.0,
             support=L.get("support", "double"),
-            zmp_ref=_l(L["zmp_ref"]), zmp_mod=_l(L["zmp_mod"]), zmp_meas=_l(L["zmp_meas"]),
-            com_ref=_l(L["com_ref"]), com=_l(L["com"]), com_vel_ref=_l(L["com_vel_ref"]), com_vel=_l(L["com_vel"]),
-            capture_point=_l(L["capture_point"]), cp_margin=float(L["cp_margin"]),
+            zmp_ref=_l(L["zmp_ref"]),
+            zmp_mod=_l(L["zmp_mod"]),
+            zmp_meas=_l(L["zmp_meas"]),
+            com_ref=_l(L["com_ref"]),
+            com=_l(L["com"]),
+            com_vel_ref=_l(L["com_vel_ref"]),
+            com_vel=_l(L["com_vel"]),
+            capture_point=_l(L["capture_point"]),
+            cp_margin=float(L["cp_margin"]),
             hull=[list(map(float, v)) for v in L["hull"]],
-            f_ref_r=_l(L["f_ref_r"]), f_ref_l=_l(L["f_ref_l"]), f_r=_l(L["f_r"]), f_l=_l(L["f_l"]),
-            tau_ref_r=_l(L["tau_ref_r"]), tau_ref_l=_l(L["tau_ref_l"]), tau_r=_l(L["tau_r"]), tau_l=_l(L["tau_l"]),
-            alpha=L["alpha"], foot_r=_l(L["foot_r"]), foot_l=_l(L["foot_l"]), z_ctrl=float(L["z_ctrl"]),
-            pelvis_roll_ctrl=float(L["pelvis_roll"]), chest_mod=_l(L["chest"]), chest_rpy=_l(L["chest_rpy"]),
-            chest_rpy_ref=_l(L["chest_rpy_ref"]), pelvis_rpy=_l(L["pelvis_rpy"]), pelvis_rpy_ref=_l(L["pelvis_rpy_ref"]),
-            landing=_l(L["landing"]), gyro_bias=_l(L["gyro_bias"]), K=_l(self.stab.K),
-            params_version=self.params_version, ground=[float(x) for x in gd],
+            f_ref_r=_l(L["f_ref_r"]),
+            f_ref_l=_l(L["f_ref_l"]),
+            f_r=_l(L["f_r"]),
+            f_l=_l(L["f_l"]),
+            tau_ref_r=_l(L["tau_ref_r"]),
+            tau_ref_l=_l(L["tau_ref_l"]),
+            tau_r=_l(L["tau_r"]),
+            tau_l=_l(L["tau_l"]),
+            alpha=L["alpha"],
+            foot_r=_l(L["foot_r"]),
+            foot_l=_l(L["foot_l"]),
+            z_ctrl=float(L["z_ctrl"]),
+            pelvis_roll_ctrl=float(L["pelvis_roll"]),
+            chest_mod=_l(L["chest"]),
+            chest_rpy=_l(L["chest_rpy"]),
+            chest_rpy_ref=_l(L["chest_rpy_ref"]),
+            pelvis_rpy=_l(L["pelvis_rpy"]),
+            pelvis_rpy_ref=_l(L["pelvis_rpy_ref"]),
+            landing=_l(L["landing"]),
+            gyro_bias=_l(L["gyro_bias"]),
+            K=_l(self.stab.K),
+            params_version=self.params_version,
+            ground=[float(x) for x in gd],
             world_from_pattern=self.world_from_pattern.tolist(),
             compute_s=compute_s,
-            timing={k[2:]: float(L[k]) for k in ("t_estimation", "t_kinematics", "t_com_zmp", "t_posture_force", "t_ik")},
-            latency_s=latency_s, **counters,
+            timing={
+                k[2:]: float(L[k]) for k in ("t_estimation", "t_kinematics", "t_com_zmp", "t_posture_force", "t_ik")
+            },
+            latency_s=latency_s,
+            **counters,
         )
 
     def status(self, sim_alive: bool) -> wire.CtrlStatus:
         p = self.pattern if self.state == "walking" else None
         return wire.CtrlStatus(
-            state=self.state, reason=self.reason, stabilizer=bool(self.params.gains.stabilizer),
+            state=self.state,
+            reason=self.reason,
+            stabilizer=bool(self.params.gains.stabilizer),
             pattern=p.name if p else (self.queued_name if self.queued is not None else None),
-            pattern_t=float(p.t[min(self.k, p.n - 1)]) if p else 0.0, pattern_duration=p.duration if p else 0.0,
-            tick=max(self.last_tick, 0), params_version=self.params_version, ticks_total=self.ticks, sim_alive=sim_alive,
+            pattern_t=float(p.t[min(self.k, p.n - 1)]) if p else 0.0,
+            pattern_duration=p.duration if p else 0.0,
+            tick=max(self.last_tick, 0),
+            params_version=self.params_version,
+            ticks_total=self.ticks,
+            sim_alive=sim_alive,
         )
 
 
@@ -367,8 +426,9 @@ class ControllerService:
         self.sensor_in = Latest(self.wake.set)
         self.requests: queue.SimpleQueue[tuple[str, zenoh.Query]] = queue.SimpleQueue()
         k = self.keys
-        lockstep = self.c.mode == "lockstep"
-        cc = zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+        # DROP, never BLOCK: a dead peer must not stall the loop; lockstep recovers a
+        # lost message by the emulator's republish and the controller's resend
+        cc = zenoh.CongestionControl.DROP
         self.pub_cmd = session.declare_publisher(k.command, express=True, congestion_control=cc)
         self.pub_events = session.declare_publisher(k.events)
         self.sub_sensors = session.declare_subscriber(k.sensors, self.sensor_in)
@@ -382,8 +442,13 @@ class ControllerService:
         self.pub_tele = session.declare_publisher(k.telemetry, express=False, congestion_control=cc)
         self.tele_thread = threading.Thread(target=self._tele_loop, name="telemetry", daemon=True)
         self.tele_thread.start()
-        self.counters = {"late_ticks": 0, "stale_sensors": 0, "duplicate_sensors": 0, "bad_messages": 0,
-                         "sensor_gaps": 0}
+        self.counters = {
+            "late_ticks": 0,
+            "stale_sensors": 0,
+            "duplicate_sensors": 0,
+            "bad_messages": 0,
+            "sensor_gaps": 0,
+        }
         self.last_cmd_bytes = b""
         self.last_sensor_wall = time.monotonic()
         self.tele_dropped = 0
@@ -412,8 +477,14 @@ class ControllerService:
         core = self.core
         while core.events:
             kind, message, data = core.events.pop(0)
-            ev = wire.Event(source="ctrl", kind=kind, message=message, tick=max(core.last_tick, 0),
-                            t=max(core.last_tick, 0) * core.dt, data=data)
+            ev = wire.Event(
+                source="ctrl",
+                kind=kind,
+                message=message,
+                tick=max(core.last_tick, 0),
+                t=max(core.last_tick, 0) * core.dt,
+                data=data,
+            )
             self.pub_events.put(wire.encode(ev))
 
     def handle_requests(self) -> None:
@@ -454,8 +525,15 @@ class ControllerService:
                     req, err = None, f"not JSON: {e}"
             if err is None:
                 if isinstance(req, dict) and req.get("describe") is True and len(req) == 1:
-                    return msgspec.json.encode({"ok": True, "error": None, "params": get_params(core.params),
-                                                "describe": describe(), **implied(core.params)})
+                    return msgspec.json.encode(
+                        {
+                            "ok": True,
+                            "error": None,
+                            "params": get_params(core.params),
+                            "describe": describe(),
+                            **implied(core.params),
+                        }
+                    )
                 try:
                     core.set_params(req)
                 except ParamError as e:
@@ -464,8 +542,13 @@ class ControllerService:
                 ok = False
                 core.counters_rejected = getattr(core, "counters_rejected", 0) + 1
                 core.event("params_rejected", f"parameter set rejected: {err}", request=_safe(req), error=err)
-        out = {"ok": ok, "error": err, "params": get_params(core.params), "version": core.params_version,
-               **implied(core.params)}
+        out = {
+            "ok": ok,
+            "error": err,
+            "params": get_params(core.params),
+            "version": core.params_version,
+            **implied(core.params),
+        }
         return msgspec.json.encode(out)
 
     def _serve_control(self, body: bytes) -> wire.CtrlControlReply:
@@ -507,9 +590,12 @@ class ControllerService:
             if payload is None:
                 if now - self.last_sensor_wall > self.c.sensor_timeout_s and core.state not in ("idle", "no_sensors"):
                     self.prev_state = core.state
-                    core.set_state("no_sensors", core.last_tick,
-                                   f"no sensors for {self.c.sensor_timeout_s * 1000:.0f} ms"
-                                   + ("" if self.sim_alive else " (emulator gone)"))
+                    core.set_state(
+                        "no_sensors",
+                        core.last_tick,
+                        f"no sensors for {self.c.sensor_timeout_s * 1000:.0f} ms"
+                        + ("" if self.sim_alive else " (emulator gone)"),
+                    )
                 self.publish_events()
                 continue
             t_arrival = time.perf_counter()

@@ -61,5 +61,3 @@ class Thresholds:
     """Fallen if the capture point is this far outside the support polygon."""
     contact_n: float = 25.0
     """Vertical force of a foot in contact, N."""
-
-

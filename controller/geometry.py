@@ -16,7 +16,12 @@ def rectangle(center: np.ndarray, yaw: float, x_range: tuple[float, float], y_ra
     c, s = math.cos(yaw), math.sin(yaw)
     cx, cy = float(center[0]), float(center[1])
     out = []
-    for x, y in ((x_range[0], y_range[0]), (x_range[1], y_range[0]), (x_range[1], y_range[1]), (x_range[0], y_range[1])):
+    for x, y in (
+        (x_range[0], y_range[0]),
+        (x_range[1], y_range[0]),
+        (x_range[1], y_range[1]),
+        (x_range[0], y_range[1]),
+    ):
         out.append((cx + c * x - s * y, cy + s * x + c * y))
     return np.array(out)
 
@@ -26,13 +31,20 @@ def convex_hull(points: np.ndarray | list) -> np.ndarray:
     return np.array(convex_hull_pts(points), dtype=float).reshape(-1, 2)
 
 
-def rectangle_pts(cx: float, cy: float, yaw: float, x_range: tuple[float, float],
-                  y_range: tuple[float, float]) -> list[tuple[float, float]]:
+def rectangle_pts(
+    cx: float, cy: float, yaw: float, x_range: tuple[float, float], y_range: tuple[float, float]
+) -> list[tuple[float, float]]:
     """:func:`rectangle` as a list of (x, y) tuples (for the per-tick hot path)."""
     c, s = math.cos(yaw), math.sin(yaw)
-    return [(cx + c * x - s * y, cy + s * x + c * y)
-            for x, y in ((x_range[0], y_range[0]), (x_range[1], y_range[0]), (x_range[1], y_range[1]),
-                         (x_range[0], y_range[1]))]
+    return [
+        (cx + c * x - s * y, cy + s * x + c * y)
+        for x, y in (
+            (x_range[0], y_range[0]),
+            (x_range[1], y_range[0]),
+            (x_range[1], y_range[1]),
+            (x_range[0], y_range[1]),
+        )
+    ]
 
 
 def convex_hull_pts(points: np.ndarray | list) -> list[tuple[float, float]]:

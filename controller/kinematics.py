@@ -14,10 +14,9 @@ that. Joint vectors are in the wire's JOINT_NAMES order.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
-
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -48,8 +47,13 @@ class Frames:
 
     def copy(self) -> Frames:
         return Frames(
-            self.p_r.copy(), self.rot_r.copy(), self.p_l.copy(), self.rot_l.copy(),
-            self.p_b.copy(), self.rot_b.copy(), self.rot_c.copy(),
+            self.p_r.copy(),
+            self.rot_r.copy(),
+            self.p_l.copy(),
+            self.rot_l.copy(),
+            self.p_b.copy(),
+            self.rot_b.copy(),
+            self.rot_c.copy(),
             None if self.com is None else self.com.copy(),
         )
 

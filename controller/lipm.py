@@ -47,9 +47,7 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     return E[:n, :n], E[:n, n:]
 
 
-def simulate(
-    Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray, u: np.ndarray
-) -> np.ndarray:
+def simulate(Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """States x[0..N] for inputs u[0..N-1] (N,) or (N, m)."""
     u = np.asarray(u, dtype=float).reshape(len(u), -1)
     xs = np.empty((len(u) + 1, len(x0)))

@@ -13,8 +13,8 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
-from .landing import LandingParams
 from .gains import Gains, Thresholds
+from .landing import LandingParams
 from .tracking import GainError, check_gains, closed_loop_poles, parse_poles, tracking_gains
 
 
@@ -48,15 +48,15 @@ SPECS: dict[str, Spec] = {
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
     "stabilizer": Spec("bool", doc="stabilizer on (false: the pattern is played open loop)"),
-    "law": Spec("choice", doc="CoM/ZMP law: eq. (26) tracking or eq. (24) step response",
-                choices=("tracking", "step_response")),
+    "law": Spec(
+        "choice", doc="CoM/ZMP law: eq. (26) tracking or eq. (24) step response", choices=("tracking", "step_response")
+    ),
     "k_p": Spec("float", -20.0, 20.0, "", "eq. (24) position gain (Fig. 9: -2.67)"),
     "k_d": Spec("float", -5.0, 5.0, "s", "eq. (24) velocity gain (Fig. 9: -0.34)"),
     "p_aux_x": Spec("float", -0.05, 0.05, "m", "eq. (24) auxiliary ZMP step, x"),
     "p_aux_y": Spec("float", -0.05, 0.05, "m", "eq. (24) auxiliary ZMP step, y"),
     "tilt_rad": Spec("float", 0.05, 1.5, "rad", "fallen above this pelvis tilt", "thresholds"),
-    "capture_point_m": Spec("float", 0.0, 1.0, "m", "fallen when the capture point is this far outside",
-                            "thresholds"),
+    "capture_point_m": Spec("float", 0.0, 1.0, "m", "fallen when the capture point is this far outside", "thresholds"),
     "landing": Spec("bool", doc="landing and ground-height adaptation", group="landing", field="enabled"),
 }
 
@@ -88,8 +88,14 @@ def get_params(ps: ParamSet) -> dict[str, Any]:
 def describe() -> dict[str, Any]:
     """Types, ranges and units of every parameter (for UIs)."""
     return {
-        n: {"kind": s.kind, "min": s.lo if math.isfinite(s.lo) else None, "max": s.hi if math.isfinite(s.hi) else None,
-            "unit": s.unit, "doc": s.doc, "choices": list(s.choices) or None}
+        n: {
+            "kind": s.kind,
+            "min": s.lo if math.isfinite(s.lo) else None,
+            "max": s.hi if math.isfinite(s.hi) else None,
+            "unit": s.unit,
+            "doc": s.doc,
+            "choices": list(s.choices) or None,
+        }
         for n, s in SPECS.items()
     }
 
@@ -159,8 +165,10 @@ def implied(ps: ParamSet) -> dict[str, Any]:
     g = ps.gains
     K = list(g.K) if g.K is not None else tracking_gains(g.z_c, g.t_p, parse_poles(list(g.poles), g.z_c)).tolist()
     cl = closed_loop_poles(K, g.z_c, g.t_p)
-    return {"K": [float(k) for k in K],
-            "closed_loop_poles": [float(p.real) if abs(p.imag) < 1e-9 else [float(p.real), float(p.imag)] for p in cl]}
+    return {
+        "K": [float(k) for k in K],
+        "closed_loop_poles": [float(p.real) if abs(p.imag) < 1e-9 else [float(p.real), float(p.imag)] for p in cl],
+    }
 
 
 assert set(f.name for f in fields(Gains)) >= {s.field or n for n, s in SPECS.items() if s.group == "gains"}

@@ -177,8 +177,14 @@ def _foot_tracks(plan: Plan, t: np.ndarray, gait: GaitParams) -> dict[str, np.nd
         support[sw] = SUPPORT_LEFT if f.side == "right" else SUPPORT_RIGHT
         swing[sw] = s
         cur[f.side] = f
-    return {"p_r": pos["right"], "p_l": pos["left"], "yaw_r": yaw["right"], "yaw_l": yaw["left"],
-            "support": support, "swing": swing}
+    return {
+        "p_r": pos["right"],
+        "p_l": pos["left"],
+        "yaw_r": yaw["right"],
+        "yaw_l": yaw["left"],
+        "support": support,
+        "swing": swing,
+    }
 
 
 def _zmp_reference(plan: Plan, t: np.ndarray, gait: GaitParams) -> np.ndarray:
@@ -320,8 +326,9 @@ def _solve_ik(kin: Kinematics, tracks: dict[str, np.ndarray], com: np.ndarray, j
     return joints, p_b, quat_b, quat_r, quat_l
 
 
-def multibody_zmp(kin: Kinematics, t: np.ndarray, joints: np.ndarray, p_b: np.ndarray, quat_b: np.ndarray,
-                  g: float = 9.81) -> np.ndarray:
+def multibody_zmp(
+    kin: Kinematics, t: np.ndarray, joints: np.ndarray, p_b: np.ndarray, quat_b: np.ndarray, g: float = 9.81
+) -> np.ndarray:
     """ZMP (n, 2) of the whole-body motion, from the rate of the centroidal momentum.
 
     With f = M (c'' + g e_z) the ground reaction and n the rate of the angular
@@ -335,8 +342,10 @@ def multibody_zmp(kin: Kinematics, t: np.ndarray, joints: np.ndarray, p_b: np.nd
     n = len(t)
     dt = float(t[1] - t[0]) if n > 1 else 0.005
     qs = [kin.configuration(joints[k], p_b[k], quat_to_matrix(quat_b[k])) for k in range(n)]
-    vs = [pin.difference(m, qs[max(k - 1, 0)], qs[min(k + 1, n - 1)]) / (dt * (min(k + 1, n - 1) - max(k - 1, 0)))
-          for k in range(n)]
+    vs = [
+        pin.difference(m, qs[max(k - 1, 0)], qs[min(k + 1, n - 1)]) / (dt * (min(k + 1, n - 1) - max(k - 1, 0)))
+        for k in range(n)
+    ]
     out = np.empty((n, 2))
     M = kin.mass
     for k in range(n):
@@ -358,11 +367,10 @@ def _initial_offset(kin: Kinematics, joints: np.ndarray) -> np.ndarray:
 
 def default_stand_joints(kin: Kinematics) -> np.ndarray:
     """The emulator model's ``stand`` keyframe joint angles (arms, knees bent)."""
-    from .wire import NUM_JOINTS  # noqa: F401  (order of the keyframe's ctrl)
-
     import xml.etree.ElementTree as ET
 
     from .kinematics import ROBOT_XML
+    from .wire import NUM_JOINTS  # noqa: F401  (order of the keyframe's ctrl)
 
     root = ET.parse(ROBOT_XML).getroot()
     key = root.find("./keyframe/key[@name='stand']")
@@ -383,8 +391,9 @@ BUILTIN_GAITS: dict[str, GaitParams] = {
 }
 
 
-def builtin(name: str, kin: Kinematics, dt: float = 0.005, duration_s: float | None = None,
-            **overrides: Any) -> Pattern:
+def builtin(
+    name: str, kin: Kinematics, dt: float = 0.005, duration_s: float | None = None, **overrides: Any
+) -> Pattern:
     """One of :data:`BUILTIN`, with optional GaitParams overrides (e.g. ``steps=4``)."""
     if name not in BUILTIN_GAITS:
         raise ValueError(f"unknown pattern {name!r}; built-in: {', '.join(BUILTIN)}")

@@ -74,7 +74,10 @@ def check_pattern(pattern: Pattern, kin: Kinematics, fk_stride: int = 1) -> Chec
             margins[k] = min(margins[k], -1e-12)
     zmp_min = float(margins.min())
     if zmp_min < -TOL_ZMP_MARGIN_M:
-        fails.append(f"ZMP leaves the support polygon by {-zmp_min * 1000:.1f} mm at t = {pattern.t[int(margins.argmin())]:.3f} s")
+        fails.append(
+            f"ZMP leaves the support polygon by {-zmp_min * 1000:.1f} mm "
+            f"at t = {pattern.t[int(margins.argmin())]:.3f} s"
+        )
     # 2. LIPM equation (interior samples: the ends have no second difference)
     dt = pattern.dt
     x = pattern.com[:, :2]
@@ -84,14 +87,18 @@ def check_pattern(pattern: Pattern, kin: Kinematics, fk_stride: int = 1) -> Chec
     lipm_max = float(err.max()) if len(err) else 0.0
     lipm_rms = float(np.sqrt(np.mean(err**2))) if len(err) else 0.0
     if lipm_max > TOL_LIPM_M:
-        fails.append(f"CoM/ZMP break the LIPM equation by {lipm_max * 1000:.1f} mm (tolerance {TOL_LIPM_M * 1000:.0f} mm)")
+        fails.append(
+            f"CoM/ZMP break the LIPM equation by {lipm_max * 1000:.1f} mm (tolerance {TOL_LIPM_M * 1000:.0f} mm)"
+        )
     # 2b. the whole-body ZMP of the motion (centroidal momentum) against the reference
     mb = multibody_zmp(kin, pattern.t, pattern.joints, pattern.p_b, pattern.quat_b)
     mb_err = np.linalg.norm(mb - pattern.zmp, axis=1)[2:-2]
     mb_max = float(mb_err.max()) if len(mb_err) else 0.0
     mb_rms = float(np.sqrt(np.mean(mb_err**2))) if len(mb_err) else 0.0
     if mb_max > TOL_MULTIBODY_M:
-        fails.append(f"whole-body ZMP misses the reference by {mb_max * 1000:.1f} mm (tolerance {TOL_MULTIBODY_M * 1000:.0f} mm)")
+        fails.append(
+            f"whole-body ZMP misses the reference by {mb_max * 1000:.1f} mm (tolerance {TOL_MULTIBODY_M * 1000:.0f} mm)"
+        )
     # 3. floor penetration of the sole corners
     corners = np.array([[x_, y_, 0.0] for x_ in SOLE_X for y_ in SOLE_Y])
     zmin = np.inf
@@ -107,8 +114,10 @@ def check_pattern(pattern: Pattern, kin: Kinematics, fk_stride: int = 1) -> Chec
         F = kin.frames(kin.configuration(pattern.joints[k], pattern.p_b[k], Rb), with_com=False)
         fk = max(
             fk,
-            float(np.abs(F.p_r - pattern.p_r[k]).max()), float(np.abs(F.p_l - pattern.p_l[k]).max()),
-            float(np.abs(F.rot_r - Rr[k]).max()), float(np.abs(F.rot_l - Rl[k]).max()),
+            float(np.abs(F.p_r - pattern.p_r[k]).max()),
+            float(np.abs(F.p_l - pattern.p_l[k]).max()),
+            float(np.abs(F.rot_r - Rr[k]).max()),
+            float(np.abs(F.rot_l - Rl[k]).max()),
             float(np.abs(F.rot_c - quat_to_matrix(pattern.quat_c[k])).max()),
         )
     if fk > TOL_FK_M:

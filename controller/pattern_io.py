@@ -63,11 +63,23 @@ def save_csv(pattern: Pattern, path: str | Path) -> None:
     p = Path(path)
     n = pattern.n
     swing = pattern.swing if pattern.swing is not None else np.full(n, np.nan)
-    num = np.hstack([
-        pattern.t[:, None], swing[:, None], pattern.zmp, pattern.com, pattern.com_vel,
-        pattern.p_b, pattern.quat_b, pattern.quat_c, pattern.p_r, pattern.quat_r, pattern.p_l, pattern.quat_l,
-        pattern.joints,
-    ])
+    num = np.hstack(
+        [
+            pattern.t[:, None],
+            swing[:, None],
+            pattern.zmp,
+            pattern.com,
+            pattern.com_vel,
+            pattern.p_b,
+            pattern.quat_b,
+            pattern.quat_c,
+            pattern.p_r,
+            pattern.quat_r,
+            pattern.p_l,
+            pattern.quat_l,
+            pattern.joints,
+        ]
+    )
     meta = dict(pattern.meta)
     meta["footsteps"] = [[f.side, f.x, f.y, f.yaw] for f in pattern.footsteps]
     buf = io.StringIO()
@@ -128,8 +140,9 @@ def load_csv(path: str | Path) -> Pattern:
     cols = next(reader)
     missing = [c for c in COLUMNS if c not in cols]
     if missing:
-        raise PatternFileError(f"{p}:{i + 1}: missing columns: {', '.join(missing[:8])}"
-                               + (" ..." if len(missing) > 8 else ""))
+        raise PatternFileError(
+            f"{p}:{i + 1}: missing columns: {', '.join(missing[:8])}" + (" ..." if len(missing) > 8 else "")
+        )
     idx = {c: cols.index(c) for c in COLUMNS}
     rows: list[list[str]] = []
     for r in reader:
@@ -195,11 +208,25 @@ def load_csv(path: str | Path) -> Pattern:
 
     steps = [Footstep(s[0], float(s[1]), float(s[2]), float(s[3])) for s in meta.pop("footsteps", [])]
     return Pattern(
-        name=header.get("name", p.stem), dt=dt, z_c=z_c, t=t - t[0], joints=joints,
-        p_b=vec("pb", "xyz"), quat_b=quats["qb"], quat_c=quats["qc"],
-        p_r=vec("pr", "xyz"), quat_r=quats["qr"], p_l=vec("pl", "xyz"), quat_l=quats["ql"],
-        zmp=vec("zmp", "xy"), com=vec("com", "xyz"), com_vel=vec("comv", "xyz"),
-        support=support, swing=swing, footsteps=steps, meta=meta,
+        name=header.get("name", p.stem),
+        dt=dt,
+        z_c=z_c,
+        t=t - t[0],
+        joints=joints,
+        p_b=vec("pb", "xyz"),
+        quat_b=quats["qb"],
+        quat_c=quats["qc"],
+        p_r=vec("pr", "xyz"),
+        quat_r=quats["qr"],
+        p_l=vec("pl", "xyz"),
+        quat_l=quats["ql"],
+        zmp=vec("zmp", "xy"),
+        com=vec("com", "xyz"),
+        com_vel=vec("comv", "xyz"),
+        support=support,
+        swing=swing,
+        footsteps=steps,
+        meta=meta,
     )
 
 
@@ -220,8 +247,22 @@ def cache_key(name: str, params: dict[str, Any], model_bytes: bytes, code_versio
     return h.hexdigest()[:24]
 
 
-_ARRAYS = ("t", "joints", "p_b", "quat_b", "quat_c", "p_r", "quat_r", "p_l", "quat_l", "zmp", "com", "com_vel",
-           "support", "swing")
+_ARRAYS = (
+    "t",
+    "joints",
+    "p_b",
+    "quat_b",
+    "quat_c",
+    "p_r",
+    "quat_r",
+    "p_l",
+    "quat_l",
+    "zmp",
+    "com",
+    "com_vel",
+    "support",
+    "swing",
+)
 
 
 def save_npz(pattern: Pattern, path: Path) -> None:
@@ -229,8 +270,11 @@ def save_npz(pattern: Pattern, path: Path) -> None:
     meta = dict(pattern.meta)
     meta["footsteps"] = [[f.side, f.x, f.y, f.yaw] for f in pattern.footsteps]
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **{a: getattr(pattern, a) for a in _ARRAYS},
-             header=np.array(json.dumps({"name": pattern.name, "dt": pattern.dt, "z_c": pattern.z_c, "meta": meta})))
+    np.savez(
+        tmp,
+        **{a: getattr(pattern, a) for a in _ARRAYS},
+        header=np.array(json.dumps({"name": pattern.name, "dt": pattern.dt, "z_c": pattern.z_c, "meta": meta})),
+    )
     os.replace(tmp, path)
 
 
@@ -257,8 +301,9 @@ def _generator_source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def builtin_cached(name: str, kin: Any, dt: float = 0.005, duration_s: float | None = None,
-                   use_cache: bool = True, **overrides: Any) -> Pattern:
+def builtin_cached(
+    name: str, kin: Any, dt: float = 0.005, duration_s: float | None = None, use_cache: bool = True, **overrides: Any
+) -> Pattern:
     """A built-in pattern, from the cache when it was generated before with the
     same parameters and robot model (generation takes seconds)."""
     from dataclasses import asdict, replace

@@ -31,8 +31,9 @@ class PreviewGains:
     """Preview gains for p_ref[k+1..k+N]."""
 
 
-def preview_gains(z_c: float, dt: float, horizon_s: float = 1.6, q_e: float = 1.0, r: float = 1e-6,
-                  g: float = 9.81) -> PreviewGains:
+def preview_gains(
+    z_c: float, dt: float, horizon_s: float = 1.6, q_e: float = 1.0, r: float = 1e-6, g: float = 9.81
+) -> PreviewGains:
     A = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     B = np.array([[dt**3 / 6], [dt * dt / 2], [dt]])
     C = np.array([[1.0, 0.0, -z_c / g]])
@@ -64,8 +65,9 @@ def preview_gains(z_c: float, dt: float, horizon_s: float = 1.6, q_e: float = 1.
     return PreviewGains(A, B, C, float(Gi), Gx, Gp)
 
 
-def preview_track(p_ref: np.ndarray, gains: PreviewGains, x0: np.ndarray | None = None,
-                  lead_in: int | None = None) -> np.ndarray:
+def preview_track(
+    p_ref: np.ndarray, gains: PreviewGains, x0: np.ndarray | None = None, lead_in: int | None = None
+) -> np.ndarray:
     """CoM states [x, x', x''] (len(p_ref), 3) whose cart-table ZMP tracks ``p_ref``.
 
     The reference beyond its end is held at its last value; before its start

@@ -141,14 +141,16 @@ def run_scenario(opts: RunOptions) -> RunResult:
     lock = threading.Lock()
     result_err = None
     try:
-        procs.append(_spawn(sim_args, opts.quiet))
-        procs.append(_spawn(ctrl_args, opts.quiet))
-        if opts.record:
-            from .recorder_proc import spawn_recorder
+        # this supervisor's session opens first: it owns the endpoint and routes
+        # for the services for the whole run
+        with open_session(net) as session:
+            procs.append(_spawn(sim_args, opts.quiet))
+            procs.append(_spawn(ctrl_args, opts.quiet))
+            if opts.record:
+                from .recorder_proc import spawn_recorder
 
-            rec = spawn_recorder(robot, endpoint, opts.record, opts.quiet, opts.config)
-            procs.append(rec)
-        with open_session(net, listen=False) as session:
+                rec = spawn_recorder(robot, endpoint, opts.record, opts.quiet, opts.config)
+                procs.append(rec)
 
             def on_truth(sample: zenoh.Sample) -> None:
                 try:
@@ -182,8 +184,12 @@ def run_scenario(opts: RunOptions) -> RunResult:
             _wait_alive(session, keys, procs, timeout=60.0)
             if opts.gains:
                 _query_json(session, keys.params, opts.gains)
-            reply = _query(session, keys.ctrl_control, wire.CtrlControlRequest(
-                op="start", pattern=opts.scenario, overrides=opts.overrides or None), wire.CtrlControlReply)
+            reply = _query(
+                session,
+                keys.ctrl_control,
+                wire.CtrlControlRequest(op="start", pattern=opts.scenario, overrides=opts.overrides or None),
+                wire.CtrlControlReply,
+            )
             if not reply.ok:
                 raise RuntimeError(f"controller refused the start: {reply.error}")
             # wait for the walk to begin, then schedule pushes relative to it
@@ -214,9 +220,14 @@ def run_scenario(opts: RunOptions) -> RunResult:
                         state["t0_tick"] = pat_start_tick
                 if pat_start_tick is not None and not pushes_sent:
                     for at, f, d in opts.pushes:
-                        _query(session, keys.sim_control, wire.SimControlRequest(
-                            op="push", force=list(f), duration_s=d, at_s=(pat_start_tick * 0.005) + at),
-                            wire.SimControlReply)
+                        _query(
+                            session,
+                            keys.sim_control,
+                            wire.SimControlRequest(
+                                op="push", force=list(f), duration_s=d, at_s=(pat_start_tick * 0.005) + at
+                            ),
+                            wire.SimControlReply,
+                        )
                     pushes_sent = True
                 if truth_last is not None and state["fall"] is None and _fallen(truth_last):
                     state["fall"] = truth_last[0]
@@ -236,7 +247,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
                 result_err = "timeout"
             for s_ in subs:
                 s_.undeclare()
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         result_err = str(e)
     finally:
         stop_procs(procs)
@@ -282,17 +293,26 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
     late = tele[-1].late_ticks if tele else 0
     robot_s = ticks * 0.005
     return RunResult(
-        scenario=opts.scenario, stabilizer=opts.stabilizer, terrain=opts.terrain, seed=opts.seed,
+        scenario=opts.scenario,
+        stabilizer=opts.stabilizer,
+        terrain=opts.terrain,
+        seed=opts.seed,
         fell=fall_tick is not None,
         fall_time_s=None if fall_tick is None else (fall_tick - (t0 or 0)) * 0.005,
-        steps_completed=steps, distance_m=distance, yaw_deg=yaw_deg,
+        steps_completed=steps,
+        distance_m=distance,
+        yaw_deg=yaw_deg,
         zmp_rms_m=float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
         com_rms_m=float(np.sqrt(np.mean(np.square(cerr)))) if cerr else None,
-        ticks=int(ticks), late_ticks=int(late), wall_s=wall,
+        ticks=int(ticks),
+        late_ticks=int(late),
+        wall_s=wall,
         realtime_factor=robot_s / wall if wall > 0 else 0.0,
         compute_p50_ms=float(np.percentile(comp, 50) * 1e3) if comp else None,
         compute_p99_ms=float(np.percentile(comp, 99) * 1e3) if comp else None,
-        record=record, ok=err is None, error=err,
+        record=record,
+        ok=err is None,
+        error=err,
     )
 
 

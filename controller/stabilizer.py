@@ -114,8 +114,10 @@ class Stabilizer:
         self.omega = omega(gains.z_c)
         self.chest_params = ChestParams(gains.k_c, gains.t_c)
         self.foot_params = FootTorqueParams(
-            d_r=(gains.foot_d_r_roll, gains.foot_d_r_pitch), t_r=(gains.foot_t_r_roll, gains.foot_t_r_pitch),
-            d_l=(gains.foot_d_l_roll, gains.foot_d_l_pitch), t_l=(gains.foot_t_l_roll, gains.foot_t_l_pitch),
+            d_r=(gains.foot_d_r_roll, gains.foot_d_r_pitch),
+            t_r=(gains.foot_t_r_roll, gains.foot_t_r_pitch),
+            d_l=(gains.foot_d_l_roll, gains.foot_d_l_pitch),
+            t_l=(gains.foot_t_l_roll, gains.foot_t_l_pitch),
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
         self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
@@ -177,15 +179,17 @@ class Stabilizer:
         # ---- 1. estimation --------------------------------------------------
         fr = ref.frames
         G_d = ground_frame(ref.support, fr.p_r, fr.rot_r, fr.p_l, fr.rot_l)
-        acc_ref = self.omega**2 * (G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2])
+        acc_ref = self.omega**2 * (
+            G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
+        )
         at_rest = bool(np.hypot(*ref.com_vel[:2]) < 1e-3 and np.hypot(*acc_ref) < 1e-2)
         self.estimate(gyro, accel, acc_ref, at_rest)
         assert st.attitude is not None
         R_b = st.attitude.rot
         qm = kin.configuration(q, np.zeros(3), R_b)
         fm = kin.frames(qm)
-        p_ft_r, R_ft_r = kin.frame_placement(kin.f_ft_r)
-        p_ft_l, R_ft_l = kin.frame_placement(kin.f_ft_l)
+        _p_ft_r, R_ft_r = kin.frame_placement(kin.f_ft_r)
+        _p_ft_l, R_ft_l = kin.frame_placement(kin.f_ft_l)
         f_r, t_r = sole_wrench(ft_r, R_ft_r, self.foot_sensor)
         f_l, t_l = sole_wrench(ft_l, R_ft_l, self.foot_sensor)
         t1 = time.perf_counter()
@@ -238,14 +242,18 @@ class Stabilizer:
         # ---- 2. CoM/ZMP layer: eq. (26) --------------------------------------
         if fb and g.law == "step_response":
             aux = (g.p_aux_x, g.p_aux_y)
-            p_star = np.array([
-                step_response_control(p_ref[i], c[i], c_ref[i], cd[i], g.k_p, g.k_d, aux[i]) for i in range(2)
-            ])
+            p_star = np.array(
+                [step_response_control(p_ref[i], c[i], c_ref[i], cd[i], g.k_p, g.k_d, aux[i]) for i in range(2)]
+            )
         elif fb:
-            p_star = np.array([
-                tracking_control(self.K, np.array([c_ref[i], cd_ref[i], p_ref[i]]), np.array([c[i], cd[i], p_meas[i]]), p_ref[i])
-                for i in range(2)
-            ])
+            p_star = np.array(
+                [
+                    tracking_control(
+                        self.K, np.array([c_ref[i], cd_ref[i], p_ref[i]]), np.array([c[i], cd[i], p_meas[i]]), p_ref[i]
+                    )
+                    for i in range(2)
+                ]
+            )
         else:
             p_star = p_ref.copy()
         p_star_c = p_star if contains(hull, p_star) else closest_point(hull, p_star)
@@ -265,7 +273,13 @@ class Stabilizer:
             ref_l = tau_ref_l if poly_l is not None else (np.zeros(3) if f_l[2] > touch else t_l)
             st.feet = foot_torque_step(st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt)
             st.z_ctrl = force_difference_step(
-                st.z_ctrl, dist.f_r[2], dist.f_l[2], fr_g[2], fl_g[2], self.force_params, self.dt,
+                st.z_ctrl,
+                dist.f_r[2],
+                dist.f_l[2],
+                fr_g[2],
+                fl_g[2],
+                self.force_params,
+                self.dt,
                 double_support=support == "double",
             )
             roll_c, pitch_c, _ = rpy_of(fm.rot_c)
@@ -283,8 +297,17 @@ class Stabilizer:
             phi = pelvis_roll(st.z_ctrl, kin.hip_distance)  # eq. (21)
             out.rot_b = modified_pelvis_rotation(fr.rot_b, phi)
             out.rot_c = modified_chest_rotation(fr.rot_c, st.chest)  # eq. (3)
-            land = landing_step(st.landing, support, ref.swing, float(fr_g[2]), float(fl_g[2]),
-                                float(pr_g[2]), float(pl_g[2]), self.landing_params, self.dt)
+            land = landing_step(
+                st.landing,
+                support,
+                ref.swing,
+                float(fr_g[2]),
+                float(fl_g[2]),
+                float(pr_g[2]),
+                float(pl_g[2]),
+                self.landing_params,
+                self.dt,
+            )
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
             out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])
             out.p_b = out.p_b + np.array([0.0, 0.0, land.dz_body])
@@ -315,21 +338,46 @@ class Stabilizer:
         log.update(
             support=support,
             ground=(float(G_d.origin[0]), float(G_d.origin[1]), float(G_d.origin[2]), float(G_d.yaw)),
-            zmp_ref=p_ref, zmp_mod=p_star_c, zmp_meas=zmp, zmp_raw=p_star,
-            com_ref=c_ref, com_vel_ref=cd_ref, com=c, com_vel=cd, com_kin=com_g,
-            capture_point=cp, cp_margin=signed_distance(cp_hull, cp),
-            fz_total=fz, f_r=fr_g, f_l=fl_g, tau_r=t_r, tau_l=t_l,
-            f_ref_r=None if dist is None else dist.f_r, f_ref_l=None if dist is None else dist.f_l,
+            zmp_ref=p_ref,
+            zmp_mod=p_star_c,
+            zmp_meas=zmp,
+            zmp_raw=p_star,
+            com_ref=c_ref,
+            com_vel_ref=cd_ref,
+            com=c,
+            com_vel=cd,
+            com_kin=com_g,
+            capture_point=cp,
+            cp_margin=signed_distance(cp_hull, cp),
+            fz_total=fz,
+            f_r=fr_g,
+            f_l=fl_g,
+            tau_r=t_r,
+            tau_l=t_l,
+            f_ref_r=None if dist is None else dist.f_r,
+            f_ref_l=None if dist is None else dist.f_l,
             tau_ref_r=None if dist is None else Rr_g.T @ dist.tau_r,
             tau_ref_l=None if dist is None else Rl_g.T @ dist.tau_l,
             alpha=None if dist is None else dist.alpha,
             landing=None if land is None else (land.dz_r, land.dz_l, land.dz_body),
-            foot_r=st.feet.r, foot_l=st.feet.l, z_ctrl=st.z_ctrl, pelvis_roll=phi,
-            chest=(st.chest.droll, st.chest.dpitch), chest_rpy=rpy_of(fm.rot_c), chest_rpy_ref=rpy_of(fr.rot_c),
-            pelvis_rpy=(roll_b, pitch_b, yaw_b), pelvis_rpy_ref=rpy_of(fr.rot_b),
-            gyro_bias=st.attitude.bias, ik_error=ik_err, hull=hull,
-            t_estimation=t1 - t0, t_kinematics=t2 - t1, t_com_zmp=t3 - t2, t_posture_force=t4 - t3,
-            t_ik=t5 - t4, t_total=t5 - t0,
+            foot_r=st.feet.r,
+            foot_l=st.feet.l,
+            z_ctrl=st.z_ctrl,
+            pelvis_roll=phi,
+            chest=(st.chest.droll, st.chest.dpitch),
+            chest_rpy=rpy_of(fm.rot_c),
+            chest_rpy_ref=rpy_of(fr.rot_c),
+            pelvis_rpy=(roll_b, pitch_b, yaw_b),
+            pelvis_rpy_ref=rpy_of(fr.rot_b),
+            gyro_bias=st.attitude.bias,
+            ik_error=ik_err,
+            hull=hull,
+            t_estimation=t1 - t0,
+            t_kinematics=t2 - t1,
+            t_com_zmp=t3 - t2,
+            t_posture_force=t4 - t3,
+            t_ik=t5 - t4,
+            t_total=t5 - t0,
         )
         return q_cmd
 

@@ -101,9 +101,7 @@ def check_gains(K: Sequence[float], z_c: float, t_p: float, g: float = G) -> Non
         raise GainError(f"K = {k.tolist()} gives unstable closed-loop poles {[_fmt(p) for p in ev]}")
 
 
-def tracking_control(
-    K: np.ndarray, x_ref: np.ndarray, x: np.ndarray, p_ref: float
-) -> float:
+def tracking_control(K: np.ndarray, x_ref: np.ndarray, x: np.ndarray, p_ref: float) -> float:
     """Eq. (26): the modified ZMP reference p^d* = K (x^d - x) + p^d (m).
 
     ``x_ref``, ``x``: [CoM position m, CoM velocity m/s, ZMP m] along one axis.
@@ -118,7 +116,9 @@ def step_response_control(
     return p_ref - k_p * (x - x_ref) - k_d * xdot - p_aux
 
 
-def step_response_matrices(z_c: float, t_p: float, k_p: float, k_d: float, g: float = G) -> tuple[np.ndarray, np.ndarray]:
+def step_response_matrices(
+    z_c: float, t_p: float, k_p: float, k_d: float, g: float = G
+) -> tuple[np.ndarray, np.ndarray]:
     """Closed loop of eqs. (22)-(24) around x^d = p^d = 0 with input p_aux:
     d/dt [x, x', p] = Acl [x, x', p] + Bcl p_aux."""
     A, B = lipm_matrices(z_c, t_p, g)

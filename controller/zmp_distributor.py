@@ -28,9 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rotations import cross3
-
 from .geometry import closest_point, contains, project_on_line
+from .rotations import cross3
 
 
 @dataclass(frozen=True)

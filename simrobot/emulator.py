@@ -42,11 +42,11 @@ class Emulator:
     message. ``q_ref`` holds the joint references the servos track.
     """
 
-    def __init__(self, cfg: SimConfig) -> None:
+    def __init__(self, cfg: SimConfig, reset_count: int = 0) -> None:
         self.cfg = cfg
         self.dt = cfg.dt
         self.substeps = cfg.substeps
-        self.reset_count = 0
+        self.reset_count = reset_count
         self.physics_warnings = 0
         self._terrain: Terrain | None = None
         self.model: mujoco.MjModel

@@ -50,8 +50,8 @@ def load_model(terrain: Terrain, scene: str | Path | None = None, slope_start_m:
     )
     assets = {C.ROBOT_XML.name: C.ROBOT_XML.read_bytes()}
     model = mujoco.MjModel.from_xml_string(xml, assets)
-    hid = model.hfield("terrain").id
-    model.hfield_data[:] = ((h - lo) / rz).astype(np.float32).ravel()
+    adr = model.hfield_adr[model.hfield("terrain").id]
+    model.hfield_data[adr : adr + h.size] = ((h - lo) / rz).astype(np.float32).ravel()
     return model
 
 

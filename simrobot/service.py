@@ -18,6 +18,7 @@ posture and the status says ``watchdog``.
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -42,13 +43,17 @@ class SimService:
         self.scfg = cfg.sim
         self.keys = wire.Keys(cfg.network.robot)
         self.session = session
-        self.emu = Emulator(cfg.sim)
+        # a new process starts a new reset_count range, so subscribers can tell a
+        # restarted emulator from the old one (its ticks start again at 0)
+        boot = int.from_bytes(os.urandom(3), "little") * 1000
+        self.emu = Emulator(cfg.sim, reset_count=boot)
         self.wake = threading.Event()
         self.cmd_in = Latest(self.wake.set)
         self.requests: queue.SimpleQueue[zenoh.Query] = queue.SimpleQueue()
         k = self.keys
-        lockstep = self.scfg.mode == "lockstep"
-        cc = zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+        # DROP, never BLOCK: a dead peer must not stall the loop; lockstep recovers a
+        # lost message by the emulator's republish and the controller's resend
+        cc = zenoh.CongestionControl.DROP
         self.pub_sensors = session.declare_publisher(k.sensors, express=True, congestion_control=cc)
         self.pub_truth = session.declare_publisher(k.truth, express=True, congestion_control=cc)
         self.pub_status = session.declare_publisher(k.sim_status)
@@ -175,8 +180,13 @@ class SimService:
                 p = e.schedule_push(req.force, req.duration_s, req.at_s)
             except ValueError as ex:
                 return wire.SimControlReply(ok=False, error=str(ex)), False
-            self.event("push", f"push {req.force} N for {req.duration_s} s at t={p.t_start:.3f} s",
-                       force=list(req.force), duration_s=req.duration_s, at_s=p.t_start)
+            self.event(
+                "push",
+                f"push {req.force} N for {req.duration_s} s at t={p.t_start:.3f} s",
+                force=list(req.force),
+                duration_s=req.duration_s,
+                at_s=p.t_start,
+            )
             return wire.SimControlReply(ok=True, status=self.status()), False
         if req.op in ("reset", "terrain"):
             terrain = req.terrain
@@ -188,8 +198,9 @@ class SimService:
                 except ValueError as ex:
                     return wire.SimControlReply(ok=False, error=str(ex)), False
             e.reset(terrain=terrain, seed=req.seed)
-            self.event("reset", f"robot reset (terrain {e.terrain.spec})", terrain=e.terrain.spec,
-                       reset_count=e.reset_count)
+            self.event(
+                "reset", f"robot reset (terrain {e.terrain.spec})", terrain=e.terrain.spec, reset_count=e.reset_count
+            )
             self.state = "waiting"
             self.last_cmd_wall = time.monotonic()
             return wire.SimControlReply(ok=True, status=self.status()), True
@@ -281,7 +292,12 @@ def main(cfg: Config, stop: threading.Event | None = None) -> int:
         svc = SimService(cfg, session)
         log.info(
             "emulator up: robot %s, mode %s, terrain %s, dt %.4f s x %d substeps, keys %s",
-            cfg.network.robot, cfg.sim.mode, svc.emu.terrain.spec, cfg.sim.dt, cfg.sim.substeps, svc.keys.ns,
+            cfg.network.robot,
+            cfg.sim.mode,
+            svc.emu.terrain.spec,
+            cfg.sim.dt,
+            cfg.sim.substeps,
+            svc.keys.ns,
         )
         try:
             if cfg.sim.mode == "lockstep":

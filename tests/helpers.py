@@ -34,9 +34,13 @@ class Net:
 
 def spawn(module_args: list[str], quiet: bool = True) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    return subprocess.Popen([sys.executable, "-m", *module_args], env=env,
-                            stdout=subprocess.DEVNULL if quiet else None,
-                            stderr=subprocess.PIPE if quiet else None, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", *module_args],
+        env=env,
+        stdout=subprocess.DEVNULL if quiet else None,
+        stderr=subprocess.PIPE if quiet else None,
+        start_new_session=True,
+    )
 
 
 def stop(p: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 5.0) -> float:
@@ -99,8 +103,10 @@ class Collector:
         raise TimeoutError(f"no message matching on {self.type.__name__} within {timeout} s")
 
 
-def client(net: Net) -> zenoh.Session:
-    return open_session(net.config, listen=False)
+def client(net: Net, listen: bool = True) -> zenoh.Session:
+    """The test's own session. Opened first, it owns the meeting endpoint and
+    routes for the services, so killing one of them does not cut the others off."""
+    return open_session(net.config, listen=listen)
 
 
 def query(session: zenoh.Session, key: str, payload: bytes | None, timeout: float = 10.0) -> bytes:

@@ -10,18 +10,21 @@ def test_config_file_is_the_defaults():
     assert load_toml(DEFAULT_CONFIG_FILE, Config) == Config()
 
 
-@pytest.mark.parametrize("text, field", [
-    ("[sim]\nsubsteps = 'five'\n", "sim.substeps"),
-    ("[sim]\nterain = 'flat'\n", "sim.terain"),
-    ("[sim]\nterrain = 'lava'\n", "terrain"),
-    ("[sim]\ndt = -1.0\n", "dt"),
-    ("[controller.gains]\npoles = [-1.0, 2.0, -3.0]\n", "poles"),
-    ("[controller.gains]\nk_c = nan\n", "controller.gains.k_c"),
-    ("[network]\nendpoint = 'localhost'\n", "endpoint"),
-    ("[dashboard]\nport = 0\n", "port"),
-    ("[sim\n", "not valid TOML"),
-    ("[sim.noise]\ngyro_bias_rad_s = [0.1]\n", "sim.noise.gyro_bias_rad_s"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("[sim]\nsubsteps = 'five'\n", "sim.substeps"),
+        ("[sim]\nterain = 'flat'\n", "sim.terain"),
+        ("[sim]\nterrain = 'lava'\n", "terrain"),
+        ("[sim]\ndt = -1.0\n", "dt"),
+        ("[controller.gains]\npoles = [-1.0, 2.0, -3.0]\n", "poles"),
+        ("[controller.gains]\nk_c = nan\n", "controller.gains.k_c"),
+        ("[network]\nendpoint = 'localhost'\n", "endpoint"),
+        ("[dashboard]\nport = 0\n", "port"),
+        ("[sim\n", "not valid TOML"),
+        ("[sim.noise]\ngyro_bias_rad_s = [0.1]\n", "sim.noise.gyro_bias_rad_s"),
+    ],
+)
 def test_bad_config_names_the_field(tmp_path, text, field):
     p = tmp_path / "bad.toml"
     p.write_text(text)

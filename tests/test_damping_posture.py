@@ -41,8 +41,9 @@ def test_damping_returns_to_neutral_with_T():
 
 
 def test_damping_vectorised_matches_scalar():
-    v = damping_step(np.array([0.1, -0.2]), np.array([1.0, 2.0]), np.array([0.5, 0.0]), np.array([10, 20]),
-                     np.array([0.1, 0.3]), DT)
+    v = damping_step(
+        np.array([0.1, -0.2]), np.array([1.0, 2.0]), np.array([0.5, 0.0]), np.array([10, 20]), np.array([0.1, 0.3]), DT
+    )
     assert v[0] == pytest.approx(damping_step_scalar(0.1, 1.0, 0.5, 10, 0.1, DT))
     assert v[1] == pytest.approx(damping_step_scalar(-0.2, 2.0, 0.0, 20, 0.3, DT))
 

@@ -1,8 +1,9 @@
 """The emulator core (issue 2): determinism, sensor conventions, pushes, terrain, safety."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
-from dataclasses import replace
 
 from controller import wire
 from controller.config import PushConfig, SimConfig

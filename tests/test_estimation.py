@@ -15,8 +15,8 @@ DT = 0.005
 G = 9.81
 
 
-def imu_reading(R, w_body, lin_acc_world=np.zeros(3)):
-    accel = R.T @ (np.array([0, 0, G]) + lin_acc_world)
+def imu_reading(R, w_body, lin_acc_world=(0.0, 0.0, 0.0)):
+    accel = R.T @ (np.array([0, 0, G]) + np.asarray(lin_acc_world))
     return np.asarray(w_body, float), accel
 
 
@@ -61,8 +61,9 @@ def test_kf_tracks_a_tilting_body_with_horizontal_accelerations(hint):
         w = _log(R.T @ R_next) / DT
         acc_world = np.array([0.8 * math.sin(2 * math.pi * 0.9 * t), 0.5 * math.sin(2 * math.pi * 0.45 * t), 0.0])
         gyro, acc = imu_reading(R_next, w, acc_world)
-        s = attitude_step(s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p,
-                          acc_world if hint else None)
+        s = attitude_step(
+            s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p, acc_world if hint else None
+        )
         R = R_next
         if t > 4:
             er, ep, _ = rpy_of(s.rot)

@@ -35,8 +35,9 @@ def test_zoh_discretisation_matches_continuous_solution():
     Ad, Bd = discretize(A, B, dt)
     x0 = np.array([0.01, -0.02, 0.005])
     u = 0.03  # held constant
-    sol = solve_ivp(lambda t, x: A @ x + B.ravel() * u, (0, 1.0), x0, rtol=1e-11, atol=1e-13,
-                    t_eval=np.arange(0, 1.0 + 1e-9, dt))
+    sol = solve_ivp(
+        lambda t, x: A @ x + B.ravel() * u, (0, 1.0), x0, rtol=1e-11, atol=1e-13, t_eval=np.arange(0, 1.0 + 1e-9, dt)
+    )
     xs = simulate(Ad, Bd, x0, np.full(len(sol.t) - 1, u))
     assert np.max(np.abs(xs - sol.y.T)) < 1e-8
 
@@ -45,8 +46,11 @@ def test_zoh_discretisation_matches_continuous_solution():
 def test_pole_placement_gives_requested_eigenvalues(poles):
     K = tracking_gains(ZC, TP, [complex(p) for p in poles])
     ev = closed_loop_poles(K, ZC, TP)
-    assert np.allclose(sorted(ev, key=lambda z: (z.real, z.imag)),
-                       sorted(np.array(poles, complex), key=lambda z: (z.real, z.imag)), atol=1e-8)
+    assert np.allclose(
+        sorted(ev, key=lambda z: (z.real, z.imag)),
+        sorted(np.array(poles, complex), key=lambda z: (z.real, z.imag)),
+        atol=1e-8,
+    )
 
 
 def test_default_poles_parse_and_known_gain():

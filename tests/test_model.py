@@ -77,7 +77,8 @@ def test_smoke_noisy_controls_no_warnings_no_nan(model):
         mujoco.mj_step(model, d)
         assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qacc))
     assert all(d.warning[i].number == 0 for i in range(len(d.warning))), [
-        (mujoco.mjtWarning(i).name, d.warning[i].number) for i in range(len(d.warning)) if d.warning[i].number]
+        (mujoco.mjtWarning(i).name, d.warning[i].number) for i in range(len(d.warning)) if d.warning[i].number
+    ]
 
 
 def test_stand_keyframe_stands_unaided(model):

@@ -78,16 +78,23 @@ def test_csv_round_trip(patterns, tmp_path):
     assert len(q.footsteps) == len(p.footsteps)
 
 
-@pytest.mark.parametrize("mangle, msg", [
-    (lambda t: t[: len(t) * 2 // 3], "truncated"),
-    (lambda t: t.replace("# liptrack-pattern 1", "# something else", 1), "not a liptrack-pattern"),
-    (lambda t: t.replace("# samples:", "# smpls:", 1), "samples"),
-    (lambda t: t.replace(",double,", ",hovering,", 1), "support must be"),
-    (lambda t: t.replace("q_r_knee", "q_r_kneee", 1), "missing columns"),
-    (lambda t: "\n".join(line if i != 10 else line.replace("0.", "x.", 1) for i, line in enumerate(t.splitlines())),
-     "not a number"),
-    (lambda t: "", "not a liptrack-pattern"),
-])
+@pytest.mark.parametrize(
+    "mangle, msg",
+    [
+        (lambda t: t[: len(t) * 2 // 3], "truncated"),
+        (lambda t: t.replace("# liptrack-pattern 1", "# something else", 1), "not a liptrack-pattern"),
+        (lambda t: t.replace("# samples:", "# smpls:", 1), "samples"),
+        (lambda t: t.replace(",double,", ",hovering,", 1), "support must be"),
+        (lambda t: t.replace("q_r_knee", "q_r_kneee", 1), "missing columns"),
+        (
+            lambda t: "\n".join(
+                line if i != 10 else line.replace("0.", "x.", 1) for i, line in enumerate(t.splitlines())
+            ),
+            "not a number",
+        ),
+        (lambda t: "", "not a liptrack-pattern"),
+    ],
+)
 def test_bad_pattern_files_give_clear_errors(patterns, tmp_path, mangle, msg):
     f = tmp_path / "p.csv"
     save_csv(patterns["stand"], f)

@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 import pytest
+from helpers import Collector, Net, client, query, services, spawn, stop, wait_alive
 
 from controller import wire
-from helpers import Collector, Net, client, query, services, spawn, stop, wait_alive
 
 pytestmark = pytest.mark.integration
 
@@ -41,7 +41,7 @@ def drive(session, net, n, q_ref=None, timeout=30.0):
 def test_lockstep_client_drives_robot_and_control_ops():
     net = Net()
     sim = spawn(["simrobot", *net.args, "--mode", "lockstep"])
-    with services(sim), client(net) as s:
+    with services(sim), client(net, listen=False) as s:
         wait_alive(s, net.keys.alive_sim)
         t0 = time.monotonic()
         got, _ = drive(s, net, 400)
@@ -50,20 +50,31 @@ def test_lockstep_client_drives_robot_and_control_ops():
         assert ticks[:5] == [0, 1, 2, 3, 4] and ticks[-1] == 399  # no tick skipped
         assert wall < 30
         # control: status, push, terrain, reset, bad request
-        st = wire.decode(query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="status"))),
-                         wire.SimControlReply)
+        st = wire.decode(
+            query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="status"))), wire.SimControlReply
+        )
         assert st.ok and st.status.mode == "lockstep" and st.status.tick == 400
-        r = wire.decode(query(s, net.keys.sim_control, wire.encode(
-            wire.SimControlRequest(op="push", force=[0, 60, 0], duration_s=0.1))), wire.SimControlReply)
+        r = wire.decode(
+            query(
+                s,
+                net.keys.sim_control,
+                wire.encode(wire.SimControlRequest(op="push", force=[0, 60, 0], duration_s=0.1)),
+            ),
+            wire.SimControlReply,
+        )
         assert r.ok
         truth = Collector(s, net.keys.truth, wire.Truth)
         drive(s, net, 460)
         assert any(m.push[1] == 60 for m in truth.snapshot())
-        r = wire.decode(query(s, net.keys.sim_control, wire.encode(
-            wire.SimControlRequest(op="terrain", terrain="slope:3"))), wire.SimControlReply)
+        r = wire.decode(
+            query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="terrain", terrain="slope:3"))),
+            wire.SimControlReply,
+        )
         assert r.ok and r.status.terrain == "slope:3" and r.status.tick == 0
-        r = wire.decode(query(s, net.keys.sim_control, wire.encode(
-            wire.SimControlRequest(op="terrain", terrain="lava"))), wire.SimControlReply)
+        r = wire.decode(
+            query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="terrain", terrain="lava"))),
+            wire.SimControlReply,
+        )
         assert not r.ok and "lava" in r.error
         r = wire.decode(query(s, net.keys.sim_control, b"garbage"), wire.SimControlReply)
         assert not r.ok
@@ -73,7 +84,7 @@ def test_lockstep_client_drives_robot_and_control_ops():
 def test_realtime_200hz_and_watchdog():
     net = Net()
     sim = spawn(["simrobot", *net.args, "--mode", "realtime", "--watchdog", "0.1"])
-    with services(sim), client(net) as s:
+    with services(sim), client(net, listen=False) as s:
         wait_alive(s, net.keys.alive_sim)
         events = Collector(s, net.keys.sim_events, wire.Event)
         sens = Collector(s, net.keys.sensors, wire.Sensors)
@@ -99,7 +110,7 @@ def test_realtime_200hz_and_watchdog():
 def test_services_start_in_any_order_and_survive_restarts():
     """A client that is up first reaches an emulator started later, and one restarted."""
     net = Net()
-    with client(net) as s:
+    with client(net, listen=False) as s:
         # the client only connects; nobody listens yet
         sim = spawn(["simrobot", *net.args, "--mode", "lockstep"])
         with services(sim):
@@ -111,4 +122,4 @@ def test_services_start_in_any_order_and_survive_restarts():
         with services(sim2):
             wait_alive(s, net.keys.alive_sim, timeout=30)
             got, _ = drive(s, net, 5)
-            assert got[0].tick == 0 and got[0].reset_count == 1  # a fresh robot
+            assert got[0].tick == 0  # a fresh robot

@@ -18,13 +18,42 @@ def sample(t: type) -> msgspec.Struct:
     if t is wire.Command:
         return wire.Command(tick=5, q_ref=[0.2] * n, reset_count=1)
     if t is wire.Truth:
-        return wire.Truth(tick=1, t=0.005, base_pos=z3, base_quat=z4, base_linvel=z3, base_angvel=z3, com=z3,
-                          com_vel=z3, cop=z2, grf=z3, contact_r=True, contact_l=False, sole_pos_r=z3,
-                          sole_quat_r=z4, sole_pos_l=z3, sole_quat_l=z4, push=z3)
+        return wire.Truth(
+            tick=1,
+            t=0.005,
+            base_pos=z3,
+            base_quat=z4,
+            base_linvel=z3,
+            base_angvel=z3,
+            com=z3,
+            com_vel=z3,
+            cop=z2,
+            grf=z3,
+            contact_r=True,
+            contact_l=False,
+            sole_pos_r=z3,
+            sole_quat_r=z4,
+            sole_pos_l=z3,
+            sole_quat_l=z4,
+            push=z3,
+        )
     if t is wire.SimStatus:
-        return wire.SimStatus(tick=1, t=0.005, mode="lockstep", state="running", terrain="flat", dt=0.005,
-                              substeps=5, ticks_total=1, late_commands=0, stale_commands=0, bad_messages=0,
-                              watchdog_trips=0, reset_count=1, step_time_s=1e-4)
+        return wire.SimStatus(
+            tick=1,
+            t=0.005,
+            mode="lockstep",
+            state="running",
+            terrain="flat",
+            dt=0.005,
+            substeps=5,
+            ticks_total=1,
+            late_commands=0,
+            stale_commands=0,
+            bad_messages=0,
+            watchdog_trips=0,
+            reset_count=1,
+            step_time_s=1e-4,
+        )
     if t is wire.Event:
         return wire.Event(source="sim", kind="push", message="hi", data={"a": 1})
     if t is wire.SimControlRequest:
@@ -33,13 +62,54 @@ def sample(t: type) -> msgspec.Struct:
         return wire.SimControlReply(ok=True, status=sample(wire.SimStatus))
     if t is wire.Telemetry:
         return wire.Telemetry(
-            tick=1, t=0.005, state="standing", stabilizer=True, support="double", zmp_ref=z2, zmp_mod=z2,
-            zmp_meas=None, com_ref=z2, com=z2, com_vel_ref=z2, com_vel=z2, capture_point=z2, cp_margin=-0.05,
-            hull=[z2, z2, z2], f_ref_r=z3, f_ref_l=None, f_r=z3, f_l=z3, tau_ref_r=z3, tau_ref_l=None, tau_r=z3,
-            tau_l=z3, alpha=0.5, foot_r=z2, foot_l=z2, z_ctrl=0.0, pelvis_roll_ctrl=0.0, chest_mod=z2,
-            chest_rpy=z3, chest_rpy_ref=z3, pelvis_rpy=z3, pelvis_rpy_ref=z3, landing=None, gyro_bias=z3, K=z3,
-            params_version=0, ground=[0, 0, 0, 0], world_from_pattern=z3, compute_s=1e-4, timing={"ik": 1e-5},
-            latency_s=1e-4, late_ticks=0, stale_sensors=0, duplicate_sensors=0, bad_messages=0, sensor_gaps=0)
+            tick=1,
+            t=0.005,
+            state="standing",
+            stabilizer=True,
+            support="double",
+            zmp_ref=z2,
+            zmp_mod=z2,
+            zmp_meas=None,
+            com_ref=z2,
+            com=z2,
+            com_vel_ref=z2,
+            com_vel=z2,
+            capture_point=z2,
+            cp_margin=-0.05,
+            hull=[z2, z2, z2],
+            f_ref_r=z3,
+            f_ref_l=None,
+            f_r=z3,
+            f_l=z3,
+            tau_ref_r=z3,
+            tau_ref_l=None,
+            tau_r=z3,
+            tau_l=z3,
+            alpha=0.5,
+            foot_r=z2,
+            foot_l=z2,
+            z_ctrl=0.0,
+            pelvis_roll_ctrl=0.0,
+            chest_mod=z2,
+            chest_rpy=z3,
+            chest_rpy_ref=z3,
+            pelvis_rpy=z3,
+            pelvis_rpy_ref=z3,
+            landing=None,
+            gyro_bias=z3,
+            K=z3,
+            params_version=0,
+            ground=[0, 0, 0, 0],
+            world_from_pattern=z3,
+            compute_s=1e-4,
+            timing={"ik": 1e-5},
+            latency_s=1e-4,
+            late_ticks=0,
+            stale_sensors=0,
+            duplicate_sensors=0,
+            bad_messages=0,
+            sensor_gaps=0,
+        )
     if t is wire.CtrlStatus:
         return wire.CtrlStatus(state="walking", pattern="walk")
     if t is wire.CtrlControlRequest:
@@ -62,8 +132,11 @@ def test_roundtrip_and_schema(t):
 
 
 def test_every_message_type_is_listed():
-    structs = {v for v in vars(wire).values() if isinstance(v, type) and issubclass(v, msgspec.Struct)
-               and v.__module__ == wire.__name__}
+    structs = {
+        v
+        for v in vars(wire).values()
+        if isinstance(v, type) and issubclass(v, msgspec.Struct) and v.__module__ == wire.__name__
+    }
     assert structs == set(wire.MESSAGE_TYPES)
 
 
@@ -85,17 +158,25 @@ def test_keys_are_under_the_robot_namespace():
 good = wire.encode(sample(wire.Sensors))
 
 
-@pytest.mark.parametrize("payload", [
-    b"", b"\x00\xff\xfe", b"{", good[:-10], b"[]", b'{"v":1}',
-    good.replace(b'"v":1', b'"v":2'),
-    good.replace(b'"tick":5', b'"tick":-1'),
-    good.replace(b'"t":0.025', b'"t":1e999'),
-    good.replace(b'"t":0.025', b'"t":NaN'),
-    good.replace(b'"gyro":[0.1,0.2,0.3]', b'"gyro":[0.1,0.2]'),
-    good.replace(b'"gyro":[0.1,0.2,0.3]', b'"gyro":["a",0.2,0.3]'),
-    good.replace(b'"tick":5', b'"tick":5,"extra":1'),
-    b'{"v":1,' + b" " * (wire.MAX_PAYLOAD_BYTES + 1) + b"}",
-])
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b"",
+        b"\x00\xff\xfe",
+        b"{",
+        good[:-10],
+        b"[]",
+        b'{"v":1}',
+        good.replace(b'"v":1', b'"v":2'),
+        good.replace(b'"tick":5', b'"tick":-1'),
+        good.replace(b'"t":0.025', b'"t":1e999'),
+        good.replace(b'"t":0.025', b'"t":NaN'),
+        good.replace(b'"gyro":[0.1,0.2,0.3]', b'"gyro":[0.1,0.2]'),
+        good.replace(b'"gyro":[0.1,0.2,0.3]', b'"gyro":["a",0.2,0.3]'),
+        good.replace(b'"tick":5', b'"tick":5,"extra":1'),
+        b'{"v":1,' + b" " * (wire.MAX_PAYLOAD_BYTES + 1) + b"}",
+    ],
+)
 def test_bad_payloads_rejected(payload):
     with pytest.raises(wire.WireError):
         wire.decode(payload, wire.Sensors)

@@ -103,8 +103,14 @@ coords = st.floats(-0.4, 0.4, allow_nan=False)
 
 
 @settings(max_examples=300, deadline=None)
-@given(zx=coords, zy=coords, yaw_r=st.floats(-0.6, 0.6), yaw_l=st.floats(-0.6, 0.6),
-       dx=st.floats(-0.3, 0.3), width=st.floats(0.12, 0.3))
+@given(
+    zx=coords,
+    zy=coords,
+    yaw_r=st.floats(-0.6, 0.6),
+    yaw_l=st.floats(-0.6, 0.6),
+    dx=st.floats(-0.3, 0.3),
+    width=st.floats(0.12, 0.3),
+)
 def test_distributor_properties(zx, zy, yaw_r, yaw_l, dx, width):
     p_r, p_l, pr, pl = feet(yaw_r, yaw_l, dx, width)
     z = np.array([zx, zy])

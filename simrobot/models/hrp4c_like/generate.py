@@ -61,10 +61,7 @@ class Seg:
         ixx = m * (b * b + c * c) / 12.0
         iyy = m * (a * a + c * c) / 12.0
         izz = m * (a * a + b * b) / 12.0
-        return (
-            f'<inertial pos="{_v(self.com)}" mass="{m:.4g}" '
-            f'diaginertia="{ixx:.5g} {iyy:.5g} {izz:.5g}"/>'
-        )
+        return f'<inertial pos="{_v(self.com)}" mass="{m:.4g}" diaginertia="{ixx:.5g} {iyy:.5g} {izz:.5g}"/>'
 
 
 def _v(x) -> str:

@@ -1,0 +1,126 @@
+"""The tick pipeline and the controller core, in-process against the emulator
+(no network): state machine, standing, fall detection, recorded-input replay."""
+
+import numpy as np
+import pytest
+
+from controller import wire
+from controller.config import Config
+from controller.daemon import Core
+from simrobot.emulator import Emulator
+
+
+def closed_loop(core, emu, seconds, until=None):
+    for _ in range(int(seconds / 0.005)):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        cmd = core.step(s)
+        emu.set_command(cmd)
+        emu.step()
+        if until is not None and until(core):
+            break
+    return emu.truth()
+
+
+@pytest.fixture(scope="module")
+def stood_up(kin):
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    states = []
+    for _ in range(int(4.0 / 0.005)):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        if not states or states[-1] != core.state:
+            states.append(core.state)
+    return core, emu, states
+
+
+def test_states_idle_calibrating_standing(stood_up):
+    core, emu, states = stood_up
+    assert states == ["calibrating", "standing"]
+    ev = [e[0] for e in core.events]
+    assert "calibrated" in ev
+    tr = emu.truth()
+    assert tr.base_pos[2] > 0.85 and abs(tr.base_pos[0]) < 0.02
+
+
+def test_standing_keeps_zmp_and_com_on_reference(stood_up):
+    core, emu, _ = stood_up
+    errs = []
+    for _ in range(400):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        L = core.stab.log
+        errs.append(np.hypot(*(np.asarray(L["com"]) - np.asarray(L["com_ref"]))))
+    assert np.mean(errs) < 0.01  # within 1 cm standing
+    assert core.state == "standing"
+
+
+def test_commands_are_finite_and_within_limits(stood_up, kin):
+    core, emu, _ = stood_up
+    for _ in range(50):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        cmd = core.step(s)
+        assert cmd.shape == (wire.NUM_JOINTS,) and np.all(np.isfinite(cmd))
+        assert np.all(cmd >= kin.lower - 1e-9) and np.all(cmd <= kin.upper + 1e-9)
+        emu.set_command(cmd)
+        emu.step()
+
+
+def test_fall_detected_and_command_held(kin):
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.5)
+    assert core.state == "standing"
+    emu.schedule_push(np.array([0.0, 600.0, 0.0]), 0.15)  # 90 N s sideways: far beyond recovery
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "fallen")
+    assert core.state == "fallen" and core.reason
+    held = core.last_cmd.copy()
+    for _ in range(20):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        assert np.array_equal(core.step(s), held)
+        emu.step()
+    with pytest.raises(ValueError, match="fallen"):
+        core.request_start("walk", None, None, None)
+    core.reset()
+    assert core.state == "idle"
+
+
+def test_recorded_inputs_replay_identically(kin):
+    """The pipeline is a function of its inputs: replaying recorded sensors gives the same commands."""
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    rec, cmds = [], []
+    for _ in range(700):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        c = core.step(s)
+        rec.append(s)
+        cmds.append(c.copy())
+        emu.set_command(c)
+        emu.step()
+    core2 = Core(cfg, kin)
+    for s, c in zip(rec, cmds):
+        core2.last_tick = s.tick
+        assert np.array_equal(core2.step(s), c)
+
+
+def test_open_loop_switch(kin):
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0)
+    core.set_params({"stabilizer": False})
+    s = emu.sensors()
+    core.last_tick = s.tick
+    cmd = core.step(s)
+    assert np.allclose(cmd, core.stand_ref.joints)  # the pattern, unmodified
