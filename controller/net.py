@@ -50,10 +50,15 @@ def zenoh_config(net: NetworkConfig, *, listen: bool = True) -> zenoh.Config:
     # a hung (not killed) peer is noticed after the lease; keep it short
     put("transport/link/tx/lease", 1000)
     put("transport/link/tx/keep_alive", 4)
+    # deeper queues: a briefly busy subscriber (the recorder) drops nothing
+    for prio in ("real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low"):
+        put(f"transport/link/tx/queue/size/{prio}", 16)
+    put("transport/link/tx/queue/congestion_control/drop/wait_before_drop", 5000)
     if net.lowlatency:
         put("transport/unicast/lowlatency", True)
         put("transport/unicast/qos/enabled", False)
     put("adminspace/enabled", False)
+    put("timestamping/enabled", {"router": True, "peer": True, "client": True})
     return conf
 
 

@@ -135,6 +135,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
     ctrl_args = ["controller", *common, "--mode", opts.mode, "--stabilizer", "on" if opts.stabilizer else "off"]
     procs: list[subprocess.Popen] = []
     rec = None
+    ctrl_p = None
     t_wall0 = time.monotonic()
     net = NetworkConfig(robot=robot, endpoint=endpoint)
     state: dict[str, Any] = {"truth": [], "tele": [], "events": [], "fall": None, "t0_tick": None}
@@ -144,13 +145,16 @@ def run_scenario(opts: RunOptions) -> RunResult:
         # this supervisor's session opens first: it owns the endpoint and routes
         # for the services for the whole run
         with open_session(net) as session:
-            procs.append(_spawn(sim_args, opts.quiet))
-            procs.append(_spawn(ctrl_args, opts.quiet))
             if opts.record:
+                # the recorder first, so the session holds every tick from 0
                 from .recorder_proc import spawn_recorder
 
                 rec = spawn_recorder(robot, endpoint, opts.record, opts.quiet, opts.config)
                 procs.append(rec)
+                _wait_keys(session, {keys.alive_recorder}, procs, 60.0)
+            sim_p = _spawn(sim_args, opts.quiet)
+            ctrl_p = _spawn(ctrl_args, opts.quiet)
+            procs += [sim_p, ctrl_p]
 
             def on_truth(sample: zenoh.Sample) -> None:
                 try:
@@ -181,7 +185,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
                 session.declare_subscriber(keys.telemetry, on_tele),
                 session.declare_subscriber(keys.events, on_event),
             ]
-            _wait_alive(session, keys, procs, timeout=60.0)
+            _wait_alive(session, keys, procs, timeout=60.0, recorder=rec is not None)
             if opts.gains:
                 _query_json(session, keys.params, opts.gains)
             reply = _query(
@@ -215,6 +219,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
                             pat_start_tick = e.tick
                             pat_duration = float(e.data.get("duration_s", 0.0))
                     if pat_start_tick is not None:
+                        state["wall_start"] = time.monotonic()
                         dur = opts.duration if opts.duration is not None else pat_duration + 2.0
                         end_tick = pat_start_tick + int(round(dur / 0.005))
                         state["t0_tick"] = pat_start_tick
@@ -238,6 +243,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
                             opts.progress(frac)
                             last_frac = frac
                     if truth_last[0] >= end_tick:
+                        state["wall_end"] = time.monotonic()
                         break
                     if state["fall"] is not None and truth_last[0] > state["fall"] + 200:
                         break  # 1 s after the fall: enough
@@ -245,12 +251,19 @@ def run_scenario(opts: RunOptions) -> RunResult:
                     pass  # the controller's view; the truth decides
             else:
                 result_err = "timeout"
+            # freeze the lockstep loop (no more commands, no more ticks), let the
+            # last messages arrive, so this summary and the recording agree
+            stop_procs([ctrl_p])
+            time.sleep(0.3)
             for s_ in subs:
                 s_.undeclare()
     except Exception as e:
         result_err = str(e)
     finally:
-        stop_procs(procs)
+        # the recorder last: it drains and finishes its file
+        stop_procs([p for p in procs if p is not rec])
+        if rec is not None:
+            stop_procs([rec], timeout=10.0)
     wall = time.monotonic() - t_wall0
     return _summarize(opts, state, wall, result_err, opts.record if rec is not None else None)
 
@@ -292,6 +305,8 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
         steps = _steps_from_tele(walking)
     late = tele[-1].late_ticks if tele else 0
     robot_s = ticks * 0.005
+    w0, w1 = state.get("wall_start"), state.get("wall_end")
+    loop_wall = (w1 - w0) if (w0 is not None and w1 is not None) else wall
     return RunResult(
         scenario=opts.scenario,
         stabilizer=opts.stabilizer,
@@ -307,7 +322,7 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
         ticks=int(ticks),
         late_ticks=int(late),
         wall_s=wall,
-        realtime_factor=robot_s / wall if wall > 0 else 0.0,
+        realtime_factor=robot_s / loop_wall if loop_wall > 0 else 0.0,
         compute_p50_ms=float(np.percentile(comp, 50) * 1e3) if comp else None,
         compute_p99_ms=float(np.percentile(comp, 99) * 1e3) if comp else None,
         record=record,
@@ -326,9 +341,19 @@ def _steps_from_tele(walking: list[wire.Telemetry]) -> int:
     return n
 
 
-def _wait_alive(session: Any, keys: wire.Keys, procs: list[subprocess.Popen], timeout: float) -> None:
+def _wait_alive(
+    session: Any, keys: wire.Keys, procs: list[subprocess.Popen], timeout: float, recorder: bool = False
+) -> None:
+    need = {keys.alive_sim, keys.alive_ctrl} | ({keys.alive_recorder} if recorder else set())
+    _wait_keys(session, need, procs, timeout, keys)
+
+
+def _wait_keys(
+    session: Any, need: set[str], procs: list[subprocess.Popen], timeout: float, keys: wire.Keys | None = None
+) -> None:
     t_end = time.monotonic() + timeout
-    need = {keys.alive_sim, keys.alive_ctrl}
+    if keys is None:
+        keys = wire.Keys(next(iter(need)).split("/")[1])
     while time.monotonic() < t_end:
         got = set()
         for r in session.liveliness().get(keys.alive_all, timeout=1.0):
