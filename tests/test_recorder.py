@@ -30,7 +30,7 @@ def recorded(tmp_path_factory):
 
 @pytest.mark.integration
 def test_session_contents(recorded):
-    path, res = recorded
+    path, _ = recorded
     with open(path, "rb") as f:
         r = make_reader(f)
         summ = r.get_summary()
@@ -61,7 +61,7 @@ def test_session_contents(recorded):
     # context
     lt = meta["liptrack"]
     assert lt["liptrack_version"] and len(lt["model_sha256"]) == 64 and "config" in lt and "command_line" in lt
-    assert "params" in json.loads(meta["gains_at_start"]["params"]) or json.loads(meta["gains_at_start"]["params"])
+    assert json.loads(meta["gains_at_start"]["params"])["k_c"] == 5.0
     assert json.loads(meta["patterns"]["patterns"])[0]["pattern"] == "walk"
     assert att["robot.xml"].startswith(b"<!-- GENERATED")
     # one sensor, truth and command per tick
