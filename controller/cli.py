@@ -495,7 +495,82 @@ def _export_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------- liptrack dashboard
+def _dashboard_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "dashboard",
+        help="serve the web dashboard (Viser)",
+        description="Serve the browser dashboard: live 3D robot, ZMP/CoM, plots, gain tuning, actions and "
+        "session replay. Loopback only unless --host; then actions need the write token.",
+    )
+    add_common(p)
+    p.add_argument("--port", type=int, help="TCP port (default 8080); fails if busy")
+    p.add_argument("--host", help="interface to serve on (default 127.0.0.1)")
+    p.add_argument("--token", help="write token for actions (or $LIPTRACK_TOKEN / dashboard.token)")
+    p.set_defaults(func=_dashboard_run)
+
+
+def _dashboard_run(args: argparse.Namespace) -> int:
+    from dashboard.app import main
+
+    cfg = config_from_args(args)
+    d = cfg.dashboard
+    if args.port is not None:
+        d = replace(d, port=args.port)
+    if args.host:
+        d = replace(d, host=args.host)
+    if args.token:
+        d = replace(d, token=args.token)
+    d.validate()
+
+    def ready(url: str) -> None:
+        print(f"dashboard: {url}", flush=True)
+
+    return main(replace(cfg, dashboard=d), stop_on_signals(), ready)
+
+
+# ------------------------------------------------------------------ liptrack up
+def _up_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "up",
+        help="start emulator, controller, recorder and dashboard (realtime)",
+        description="Start the whole system on loopback in real time: emulator, controller, session "
+        "recorder and dashboard, as separate processes. Ctrl-C stops them all.",
+    )
+    add_common(p)
+    p.add_argument("--dashboard-port", type=int, default=8080)
+    p.add_argument("--autostart", default="", help="built-in pattern to start once standing (e.g. walk)")
+    p.add_argument("--record", metavar="FILE.mcap", help="session file (default sessions/<time>.mcap)")
+    p.add_argument("--no-record", action="store_true")
+    p.add_argument("--no-dashboard", action="store_true")
+    p.add_argument("--terrain", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
+    p.set_defaults(func=_up_run)
+
+
+def _up_run(args: argparse.Namespace) -> int:
+    from .up import UpOptions, main
+
+    cfg = config_from_args(args)
+    if args.autostart:
+        from .pattern import BUILTIN
+
+        if args.autostart not in BUILTIN:
+            print(f"liptrack up: --autostart must be one of {', '.join(BUILTIN)}", file=sys.stderr)
+            return 2
+    opts = UpOptions(
+        config=args.config,
+        dashboard_port=args.dashboard_port,
+        autostart=args.autostart,
+        record=args.record,
+        no_record=args.no_record,
+        no_dashboard=args.no_dashboard,
+        terrain=args.terrain,
+    )
+    return main(cfg, opts, stop_on_signals())
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _up_parser,
     _sim_parser,
     _controller_parser,
     _run_parser,
@@ -503,6 +578,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _replay_parser,
     _recover_parser,
     _export_parser,
+    _dashboard_parser,
     _pattern_parser,
     _gains_parser,
 ]

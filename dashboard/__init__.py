@@ -1,0 +1,1 @@
+"""liptrack's web dashboard (Viser)."""

@@ -1,0 +1,270 @@
+"""The dashboard's data side, without Viser or Zenoh: the latest messages, rolling
+histories for the plots, the parameter form logic and the replay timeline.
+
+Everything here is plain Python and unit-tested; :mod:`dashboard.app` wires it
+to Zenoh and to Viser's handles.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from controller import wire
+
+PLOTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
+    # plot -> (title, [(series label, telemetry path)]); paths index Telemetry fields
+    "sagittal": (
+        "CoM and ZMP, sagittal (Fig. 12-13) [m]",
+        [
+            ("CoM", "com.0"),
+            ("CoM ref", "com_ref.0"),
+            ("ZMP", "zmp_meas.0"),
+            ("ZMP ref", "zmp_ref.0"),
+            ("ZMP p^d*", "zmp_mod.0"),
+        ],
+    ),
+    "lateral": (
+        "CoM and ZMP, lateral (Fig. 12-13) [m]",
+        [
+            ("CoM", "com.1"),
+            ("CoM ref", "com_ref.1"),
+            ("ZMP", "zmp_meas.1"),
+            ("ZMP ref", "zmp_ref.1"),
+            ("ZMP p^d*", "zmp_mod.1"),
+        ],
+    ),
+    "posture": (
+        "Chest and pelvis roll/pitch (Fig. 16) [rad]",
+        [
+            ("chest roll", "chest_rpy.0"),
+            ("chest pitch", "chest_rpy.1"),
+            ("pelvis roll", "pelvis_rpy.0"),
+            ("pelvis pitch", "pelvis_rpy.1"),
+            ("pattern roll", "pelvis_rpy_ref.0"),
+            ("pattern pitch", "pelvis_rpy_ref.1"),
+        ],
+    ),
+    "damping": (
+        "Ankle damping outputs (Fig. 18b) [rad]",
+        [("R roll", "foot_r.0"), ("R pitch", "foot_r.1"), ("L roll", "foot_l.0"), ("L pitch", "foot_l.1")],
+    ),
+}
+
+
+def pick(msg: Any, path: str) -> float:
+    """A number from a message by a dotted path (``com.0``), NaN if absent."""
+    obj = msg
+    for part in path.split("."):
+        if obj is None:
+            return math.nan
+        obj = obj[int(part)] if part.isdigit() else getattr(obj, part, None)
+    return float(obj) if isinstance(obj, int | float) else math.nan
+
+
+class History:
+    """Rolling window of telemetry for the plots."""
+
+    def __init__(self, window_s: float = 8.0, dt: float = 0.005, decimate: int = 4) -> None:
+        self.n = int(window_s / (dt * decimate)) + 1
+        self.decimate = decimate
+        self.t: deque[float] = deque(maxlen=self.n)
+        self.cols: dict[str, deque[float]] = {}
+        self._k = 0
+        for _title, series in PLOTS.values():
+            for _label, path in series:
+                self.cols[path] = deque(maxlen=self.n)
+
+    def add(self, tele: wire.Telemetry) -> None:
+        self._k += 1
+        if self._k % self.decimate:
+            return
+        self.t.append(tele.t)
+        for path, col in self.cols.items():
+            col.append(pick(tele, path))
+
+    def clear(self) -> None:
+        self.t.clear()
+        for c in self.cols.values():
+            c.clear()
+
+    def series(self, plot: str) -> tuple[np.ndarray, ...]:
+        _title, series = PLOTS[plot]
+        t = np.array(self.t, dtype=float)
+        return (t, *[np.array(self.cols[p], dtype=float) for _l, p in series])
+
+
+@dataclass
+class Live:
+    """The latest of everything, written by Zenoh callbacks, read by the UI loop."""
+
+    sensors: wire.Sensors | None = None
+    truth: wire.Truth | None = None
+    tele: wire.Telemetry | None = None
+    sim_status: wire.SimStatus | None = None
+    events: deque = field(default_factory=lambda: deque(maxlen=50))
+    alive: dict[str, bool] = field(default_factory=dict)
+    robots: set[str] = field(default_factory=set)
+    tick_times: deque = field(default_factory=lambda: deque(maxlen=400))
+    trail_com: deque = field(default_factory=lambda: deque(maxlen=600))
+    trail_zmp: deque = field(default_factory=lambda: deque(maxlen=600))
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    history: History = field(default_factory=History)
+    recording: str | None = None
+
+    def on_tele(self, m: wire.Telemetry) -> None:
+        with self.lock:
+            self.tele = m
+            self.history.add(m)
+            self.tick_times.append(time.monotonic())
+
+    def tick_rate(self) -> float:
+        with self.lock:
+            if len(self.tick_times) < 2:
+                return 0.0
+            span = self.tick_times[-1] - self.tick_times[0]
+            return (len(self.tick_times) - 1) / span if span > 0 else 0.0
+
+
+def status_markdown(live: Live) -> str:
+    te, ss = live.tele, live.sim_status
+    lines = []
+    state = te.state if te else "(no controller telemetry)"
+    if te and te.reason:
+        state += f": {te.reason}"
+    lines.append(f"**Controller:** {state}")
+    if te:
+        lines.append(
+            f"pattern: {te.pattern or '-'}" + (f" {te.pattern_t:.1f}/{te.pattern_duration:.1f} s" if te.pattern else "")
+        )
+        lines.append(f"stabilizer: {'on' if te.stabilizer else 'OFF'} · support: {te.support}")
+        lines.append(
+            f"compute: {te.compute_s * 1e3:.2f} ms · latency: {te.latency_s * 1e3:.2f} ms · "
+            f"late: {te.late_ticks} · gaps: {te.sensor_gaps}"
+        )
+    lines.append(f"tick rate: {live.tick_rate():.0f} Hz")
+    if ss:
+        lines.append(f"**Emulator:** {ss.state} ({ss.mode}, {ss.terrain}) · late commands: {ss.late_commands}")
+    alive = ", ".join(f"{k}: {'up' if v else 'down'}" for k, v in sorted(live.alive.items()))
+    lines.append(f"services: {alive or '-'}")
+    lines.append(f"recording: {live.recording or '-'}")
+    return "  \n".join(lines)
+
+
+# ------------------------------------------------------------------ params form
+class ParamForm:
+    """Values shown in the tuning panel, what an Apply sends, and Undo."""
+
+    def __init__(self) -> None:
+        self.current: dict[str, Any] = {}
+        self.describe: dict[str, Any] = {}
+        self.undo_stack: list[dict[str, Any]] = []
+        self.message = ""
+        self.implied: dict[str, Any] = {}
+
+    def load(self, reply: dict[str, Any]) -> None:
+        """A reply of the controller's params queryable."""
+        self.current = dict(reply.get("params") or {})
+        if "describe" in reply:
+            self.describe = reply["describe"]
+        self.implied = {k: reply.get(k) for k in ("K", "closed_loop_poles")}
+
+    def changes(self, edited: dict[str, Any]) -> dict[str, Any]:
+        """The set to send: the edited values that differ from the current ones."""
+        out = {}
+        for k, v in edited.items():
+            cur = self.current.get(k)
+            if isinstance(v, list) and isinstance(cur, list):
+                if any(abs(float(a) - float(b)) > 1e-12 for a, b in zip(v, cur)):
+                    out[k] = [float(x) for x in v]
+            elif isinstance(v, float) and isinstance(cur, int | float) and not isinstance(cur, bool):
+                if abs(v - cur) > 1e-12 * max(1.0, abs(cur)):
+                    out[k] = v
+            elif v != cur:
+                out[k] = v
+        return out
+
+    def applied(self, sent: dict[str, Any], reply: dict[str, Any]) -> bool:
+        """Record the controller's answer to ``sent``; True if accepted."""
+        before = dict(self.current)
+        self.load(reply)
+        if reply.get("ok"):
+            self.undo_stack.append({k: before.get(k) for k in sent})
+            self.message = "applied: " + ", ".join(sorted(sent))
+            return True
+        self.message = f"rejected: {reply.get('error')}"
+        return False
+
+    def undo_set(self) -> dict[str, Any] | None:
+        return self.undo_stack.pop() if self.undo_stack else None
+
+
+def poles_text(implied: dict[str, Any]) -> str:
+    p = implied.get("closed_loop_poles") or []
+    K = implied.get("K") or []
+
+    def f(z: Any) -> str:
+        return f"{z[0]:.2f}{z[1]:+.2f}j" if isinstance(z, list) else f"{z:.2f}"
+
+    return f"K = [{', '.join(f'{k:.3f}' for k in K)}] · closed-loop poles: {', '.join(f(z) for z in p)}"
+
+
+# ----------------------------------------------------------------------- replay
+class Timeline:
+    """A loaded session for scrubbing: per-tick messages and marks."""
+
+    def __init__(self, path: str) -> None:
+        import msgspec
+
+        from controller.replay import open_messages, session_info
+
+        self.path = path
+        info = session_info(path)
+        robot = info["metadata"].get("liptrack", {}).get("robot") or ""
+        ns = f"{wire.PREFIX}/{robot}/"
+        dec = {
+            "sim/sensors": msgspec.json.Decoder(wire.Sensors),
+            "sim/truth": msgspec.json.Decoder(wire.Truth),
+            "ctrl/telemetry": msgspec.json.Decoder(wire.Telemetry),
+            "ctrl/events": msgspec.json.Decoder(wire.Event),
+        }
+        self.frames: list[dict[str, Any]] = []  # one per sensor tick: sensors, truth, tele
+        cur: dict[str, Any] = {}
+        self.marks: list[tuple[float, str]] = []
+        t0 = None
+        for topic, _enc, lt, _pt, data in open_messages(path):
+            rel = topic[len(ns) :] if topic.startswith(ns) else None
+            d = dec.get(rel or "")
+            if d is None:
+                continue
+            try:
+                m = d.decode(data)
+            except Exception:
+                continue
+            if t0 is None:
+                t0 = lt
+            if rel == "ctrl/events":
+                if m.kind in ("params", "pattern_start", "state", "push"):
+                    self.marks.append(((lt - t0) / 1e9, f"{m.kind}: {m.message}"))
+                continue
+            key = {"sim/sensors": "sensors", "sim/truth": "truth", "ctrl/telemetry": "tele"}[rel]
+            cur[key] = m
+            if key == "sensors":
+                self.frames.append({**cur, "t": (lt - t0) / 1e9})
+        self.duration = self.frames[-1]["t"] if self.frames else 0.0
+
+    def index_at(self, t: float) -> int:
+        lo, hi = 0, len(self.frames) - 1
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if self.frames[mid]["t"] <= t:
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
