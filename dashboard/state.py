@@ -173,7 +173,9 @@ class ParamForm:
         self.current = dict(reply.get("params") or {})
         if "describe" in reply:
             self.describe = reply["describe"]
-        self.implied = {k: reply.get(k) for k in ("K", "closed_loop_poles")}
+        for k in ("K", "closed_loop_poles"):
+            if reply.get(k) is not None:
+                self.implied[k] = reply[k]
 
     def changes(self, edited: dict[str, Any]) -> dict[str, Any]:
         """The set to send: the edited values that differ from the current ones."""
