@@ -569,11 +569,84 @@ def _up_run(args: argparse.Namespace) -> int:
     return main(cfg, opts, stop_on_signals())
 
 
+# ---------------------------------------------------------- liptrack experiment
+def _experiment_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "experiment",
+        help="reproduce one of the paper's experiments (lockstep, recorded, plots)",
+        description="Run an experiment of the paper in lockstep (emulator and controller processes), "
+        "record its sessions under DIR/sessions, write DIR/NAME.json and PNG plots.",
+    )
+    p.add_argument("name", choices=["step-response", "walk", "turn", "pavement", "push-sweep", "all"])
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1, help="push-sweep: trials in parallel")
+    p.set_defaults(func=_experiment_run)
+
+
+def _experiment_run(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .experiments import run_experiment
+
+    console = Console(stderr=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                  TimeElapsedColumn(), console=console, transient=args.json) as prog:
+        tasks: dict[str, int] = {}
+
+        def progress(name: str, frac: float) -> None:
+            if name not in tasks:
+                tasks[name] = prog.add_task(name, total=1.0)
+            prog.update(tasks[name], completed=frac)
+
+        try:
+            figs = run_experiment(args.name, Path(args.out), args.seed, progress, args.workers)
+        except RuntimeError as e:
+            print(f"liptrack experiment: {e}", file=sys.stderr)
+            return 1
+    if args.json:
+        print(json.dumps(figs, default=float))
+    else:
+        _print_figures(args.name, figs)
+        print(f"figures and plots in {args.out}")
+    return 0
+
+
+def _print_figures(name: str, figs: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"liptrack experiment {name}")
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+
+    def add(prefix: str, d: dict) -> None:
+        for k, v in d.items():
+            if k in ("trials", "data"):
+                continue
+            if isinstance(v, dict):
+                add(f"{prefix}{k}.", v)
+            elif isinstance(v, list) and v and isinstance(v[0], dict):
+                for i, row in enumerate(v):
+                    add(f"{prefix}{k}[{i}].", row)
+            else:
+                t.add_row(prefix + k, f"{v:.4g}" if isinstance(v, float) else str(v))
+
+    add("", figs)
+    Console().print(t)
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _up_parser,
     _sim_parser,
     _controller_parser,
     _run_parser,
+    _experiment_parser,
     _record_parser,
     _replay_parser,
     _recover_parser,

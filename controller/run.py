@@ -51,6 +51,10 @@ class RunOptions:
     gains: dict[str, Any] = field(default_factory=dict)
     """Parameter set sent to the controller before the start."""
     noise: float | None = None
+    param_changes: list[tuple[float, dict[str, Any]]] = field(default_factory=list)
+    """(robot s after the pattern starts, parameter set) applied during the run."""
+    keep_data: bool = False
+    """Return the received truth, telemetry and events in ``RunResult.data``."""
     timeout_s: float = 600.0
     quiet: bool = True
     progress: Any = None
@@ -79,9 +83,12 @@ class RunResult:
     record: str | None = None
     ok: bool = True
     error: str | None = None
+    data: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        d.pop("data", None)
+        return d
 
 
 def free_port() -> int:
@@ -138,7 +145,8 @@ def run_scenario(opts: RunOptions) -> RunResult:
     ctrl_p = None
     t_wall0 = time.monotonic()
     net = NetworkConfig(robot=robot, endpoint=endpoint)
-    state: dict[str, Any] = {"truth": [], "tele": [], "events": [], "fall": None, "t0_tick": None}
+    state: dict[str, Any] = {"truth": [], "truth_full": [], "tele": [], "events": [], "fall": None, "t0_tick": None}
+    keep = opts.keep_data
     lock = threading.Lock()
     result_err = None
     try:
@@ -163,6 +171,8 @@ def run_scenario(opts: RunOptions) -> RunResult:
                     return
                 with lock:
                     state["truth"].append((m.tick, m.base_pos, m.base_quat))
+                    if keep:
+                        state["truth_full"].append(m)
 
             def on_tele(sample: zenoh.Sample) -> None:
                 try:
@@ -201,6 +211,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
             pat_duration = None
             deadline = time.monotonic() + opts.timeout_s
             pushes_sent = False
+            changes = sorted(opts.param_changes, key=lambda c: c[0])
             end_tick = None
             last_frac = 0.0
             while time.monotonic() < deadline:
@@ -234,6 +245,9 @@ def run_scenario(opts: RunOptions) -> RunResult:
                             wire.SimControlReply,
                         )
                     pushes_sent = True
+                while changes and pat_start_tick is not None and truth_last is not None and \
+                        truth_last[0] >= pat_start_tick + int(round(changes[0][0] / 0.005)):
+                    _query_json(session, keys.params, changes.pop(0)[1])
                 if truth_last is not None and state["fall"] is None and _fallen(truth_last):
                     state["fall"] = truth_last[0]
                 if truth_last is not None and end_tick is not None:
@@ -265,7 +279,11 @@ def run_scenario(opts: RunOptions) -> RunResult:
         if rec is not None:
             stop_procs([rec], timeout=10.0)
     wall = time.monotonic() - t_wall0
-    return _summarize(opts, state, wall, result_err, opts.record if rec is not None else None)
+    res = _summarize(opts, state, wall, result_err, opts.record if rec is not None else None)
+    if opts.keep_data:
+        res.data = {"truth": state["truth_full"], "tele": state["tele"], "events": state["events"],
+                    "t0_tick": state["t0_tick"]}
+    return res
 
 
 def _fallen(truth: tuple[int, list[float], list[float]]) -> bool:
