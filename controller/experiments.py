@@ -61,38 +61,56 @@ def _world(m: wire.Telemetry, p: list[float] | None) -> tuple[float, float] | No
 
 
 # ----------------------------------------------------------------- step-response
-def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float) -> np.ndarray:
+def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float, gain: float = 1.0
+                    ) -> np.ndarray:
+    """States [x, x', p] after a p_aux step, for eqs. (22)-(24); ``gain`` scales the
+    realised ZMP (p = gain / (1 + s T_p) p^d*; the paper's model has gain 1)."""
     A, B = step_response_matrices(zc, tp, kp, kd)
-    Ad, Bd = discretize(A, B, DT)
+    Bu = B * gain
+    Acl = A.copy()
+    Acl[2, :] = A[2, :] + (gain - 1.0) * (A[2, :] + np.array([0.0, 0.0, 1.0 / tp]))
+    Ad, Bd = discretize(Acl, Bu, DT)
     return simulate(Ad, Bd, np.zeros(3), np.full(n, paux))[1:]
 
 
 def fit_step_response(t: np.ndarray, x: np.ndarray, p: np.ndarray, kp: float, kd: float, paux: float
                       ) -> dict[str, float]:
-    """Fit T_p and z_c of eqs. (22)-(23) (with the feedback of eq. 24) to a measured
-    step response (CoM x and ZMP p relative to their values before the step)."""
+    """Fit the model of eqs. (22)-(23) (closed by eq. 24) to a measured step
+    response (CoM x and ZMP p relative to their values before the step):
+    T_p with z_c = 0.87 m (the paper's), T_p with a realisation gain, and
+    T_p with z_c free (the check of z_c)."""
     from scipy.optimize import least_squares
 
     n = len(t)
 
-    def resid(v: np.ndarray) -> np.ndarray:
-        m = _model_response(v[0], v[1], n, kp, kd, paux)
-        return np.concatenate([m[:, 0] - x, 0.5 * (m[:, 2] - p)])
+    def fit(fun: Callable[[np.ndarray], np.ndarray], x0s: list[list[float]], lb: list[float], ub: list[float]):
+        def resid(v: np.ndarray) -> np.ndarray:
+            m = fun(v)
+            return np.concatenate([m[:, 0] - x, 0.5 * (m[:, 2] - p)])
 
-    best = None
-    for tp0 in (0.02, 0.05, 0.1, 0.2):
-        r = least_squares(resid, x0=[tp0, Z_C], bounds=([0.003, 0.5], [0.6, 1.3]))
-        if best is None or r.cost < best.cost:
-            best = r
-    assert best is not None
-    tp, zc = (float(v) for v in best.x)
-    m = _model_response(tp, zc, n, kp, kd, paux)
-    m_paper = _model_response(0.05, Z_C, n, kp, kd, paux)
+        best = None
+        for x0 in x0s:
+            r = least_squares(resid, x0=x0, bounds=(lb, ub))
+            if best is None or r.cost < best.cost:
+                best = r
+        assert best is not None
+        return best.x, fun(best.x)
+
+    starts = [[0.02], [0.05], [0.1], [0.2]]
+    v1, m1 = fit(lambda v: _model_response(v[0], Z_C, n, kp, kd, paux), starts, [0.003], [0.6])
+    v2, m2 = fit(lambda v: _model_response(v[0], Z_C, n, kp, kd, paux, v[1]),
+                 [[s[0], 0.7] for s in starts], [0.003, 0.1], [0.6, 1.5])
+    v3, _m3 = fit(lambda v: _model_response(v[0], v[1], n, kp, kd, paux, v2[1]),
+                  [[v2[0], Z_C]], [0.003, 0.4], [0.6, 1.5])
+
+    def rms(a: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(a**2)))
+
     return {
-        "T_p_s": tp, "z_c_m": zc,
-        "fit_rms_com_m": float(np.sqrt(np.mean((m[:, 0] - x) ** 2))),
-        "fit_rms_zmp_m": float(np.sqrt(np.mean((m[:, 2] - p) ** 2))),
-        "paper_model_rms_com_m": float(np.sqrt(np.mean((m_paper[:, 0] - x) ** 2))),
+        "T_p_s": float(v1[0]), "fit_rms_com_m": rms(m1[:, 0] - x), "fit_rms_zmp_m": rms(m1[:, 2] - p),
+        "T_p_with_gain_s": float(v2[0]), "zmp_gain": float(v2[1]),
+        "fit_rms_com_with_gain_m": rms(m2[:, 0] - x), "fit_rms_zmp_with_gain_m": rms(m2[:, 2] - p),
+        "z_c_fit_m": float(v3[1]),
         "steady_com_m": float(np.mean(x[-100:])), "model_steady_com_m": paux / (-kp - 1),
     }
 
@@ -119,13 +137,16 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
         x0, p0 = x[before].mean(), p[before].mean()
         tt = ts[after] - t_step
         fit = fit_step_response(tt, x[after] - x0, p[after] - p0, kp, kd, paux)
-        m = _model_response(fit["T_p_s"], fit["z_c_m"], len(tt), kp, kd, paux)
+        m = _model_response(fit["T_p_with_gain_s"], Z_C, len(tt), kp, kd, paux, fit["zmp_gain"])
+        m0 = _model_response(fit["T_p_s"], Z_C, len(tt), kp, kd, paux)
         figs[axis] = fit
         ax = axes[0, col]
         ax.plot(tt, (x[after] - x0) * 100, "k", lw=2, label="CoM (experiment)")
         ax.plot(tt, (p[after] - p0) * 100, "r", lw=1.5, label="ZMP (experiment)")
-        ax.plot(tt, m[:, 0] * 100, "k", lw=0.8, label=f"CoM model (T_p={fit['T_p_s'] * 1000:.0f} ms)")
+        ax.plot(tt, m[:, 0] * 100, "k", lw=0.8,
+                label=f"CoM model (T_p={fit['T_p_with_gain_s'] * 1000:.0f} ms, gain {fit['zmp_gain']:.2f})")
         ax.plot(tt, m[:, 2] * 100, "r--", lw=0.8, label="ZMP model")
+        ax.plot(tt, m0[:, 0] * 100, color="0.6", lw=0.8, label=f"CoM model, gain 1 (T_p={fit['T_p_s'] * 1000:.0f} ms)")
         ax.set_title(f"{axis}: step response, k_p={kp}, k_d={kd}, p_aux=2 cm")
         ax.set_ylabel("cm")
         ax.legend(fontsize=7)
@@ -138,7 +159,12 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
     fig.tight_layout()
     fig.savefig(out / "step-response.png", dpi=110)
     plt.close(fig)
-    figs["suggested_T_p_s"] = float(np.mean([figs["sagittal"]["T_p_s"], figs["lateral"]["T_p_s"]]))
+    tps = [figs[a]["T_p_with_gain_s"] for a in ("sagittal", "lateral")]
+    degenerate = [a for a in ("sagittal", "lateral") if not 0.004 < figs[a]["T_p_with_gain_s"] < 0.59
+                  or not 0.11 < figs[a]["zmp_gain"] < 1.49]
+    figs["fit_at_bounds"] = degenerate
+    # a fit stuck on a bound identifies nothing: keep the paper's value then
+    figs["suggested_T_p_s"] = 0.05 if degenerate else float(np.mean(tps))
     figs["plot"] = "step-response.png"
     return figs
 
@@ -396,10 +422,13 @@ def summary_markdown(figs: dict[str, Any]) -> str:
     sr = figs.get("step-response")
     if sr:
         L += ["## Step response (Section IV-B, Fig. 9)", "",
-              f"Identified ZMP delay T_p: sagittal {sr['sagittal']['T_p_s'] * 1000:.0f} ms, lateral "
-              f"{sr['lateral']['T_p_s'] * 1000:.0f} ms (paper: 50 ms); z_c {sr['sagittal']['z_c_m']:.2f} / "
-              f"{sr['lateral']['z_c_m']:.2f} m; fit rms CoM {sr['sagittal']['fit_rms_com_m'] * 1000:.1f} / "
-              f"{sr['lateral']['fit_rms_com_m'] * 1000:.1f} mm. Suggested T_p: {sr['suggested_T_p_s']:.3f} s.", "",
+              f"Identified ZMP delay T_p (with a ZMP realisation gain): sagittal "
+              f"{sr['sagittal']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['sagittal']['zmp_gain']:.2f}), lateral "
+              f"{sr['lateral']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['lateral']['zmp_gain']:.2f}); paper: 50 ms. "
+              f"Fit rms CoM {sr['sagittal']['fit_rms_com_with_gain_m'] * 1000:.1f} / "
+              f"{sr['lateral']['fit_rms_com_with_gain_m'] * 1000:.1f} mm; z_c fitted "
+              f"{sr['sagittal']['z_c_fit_m']:.2f} / {sr['lateral']['z_c_fit_m']:.2f} m. "
+              f"Suggested T_p: {sr['suggested_T_p_s']:.3f} s.", "",
               "![](step-response.png)", ""]
     for n, title in (("walk", "Walk (Fig. 11-13)"), ("turn", "Turn (Fig. 14-16)")):
         w = figs.get(n)

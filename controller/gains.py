@@ -40,6 +40,9 @@ class Gains:
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
     """Force difference time constant T, s."""
+    distribute_measured: bool = True
+    """Eq. (9) with the measured vertical foot forces (True) or with the targets of
+    eqs. (4)-(5) (False, as printed)."""
     stabilizer: bool = True
     """False: play the pattern open loop."""
     law: str = "tracking"

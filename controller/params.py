@@ -48,6 +48,7 @@ SPECS: dict[str, Spec] = {
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
     "stabilizer": Spec("bool", doc="stabilizer on (false: the pattern is played open loop)"),
+    "distribute_measured": Spec("bool", doc="eq. (9) with the measured foot forces (false: with the targets)"),
     "law": Spec(
         "choice", doc="CoM/ZMP law: eq. (26) tracking or eq. (24) step response", choices=("tracking", "step_response")
     ),

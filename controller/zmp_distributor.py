@@ -57,6 +57,7 @@ def distribute(
     poly_l: np.ndarray | None,
     mass: float,
     g: float = 9.81,
+    fz_meas: tuple[float, float] | None = None,
 ) -> Distribution:
     """Distribute the reference ZMP ``p_zmp`` (x, y on the ground) to the feet.
 
@@ -87,7 +88,14 @@ def distribute(
 
     f_r = np.array([0.0, 0.0, alpha * weight])  # eq. (4)
     f_l = np.array([0.0, 0.0, (1.0 - alpha) * weight])  # eq. (5)
-    tau_0 = -cross3(p_r - pz, f_r) - cross3(p_l - pz, f_l)  # eq. (9)
+    if fz_meas is None:
+        tau_0 = -cross3(p_r - pz, f_r) - cross3(p_l - pz, f_l)  # eq. (9)
+    else:
+        # eq. (9) with the vertical forces the feet carry now: the torques then
+        # put the ZMP at p_zmp whatever the force difference control has reached
+        fr_m = np.array([0.0, 0.0, max(0.0, fz_meas[0])]) if poly_r is not None else np.zeros(3)
+        fl_m = np.array([0.0, 0.0, max(0.0, fz_meas[1])]) if poly_l is not None else np.zeros(3)
+        tau_0 = -cross3(p_r - pz, fr_m) - cross3(p_l - pz, fl_m)
 
     if case == "right":
         tau_r, tau_l = tau_0, np.zeros(3)  # eq. (6) with alpha = 1
