@@ -582,6 +582,7 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1, help="push-sweep: trials in parallel")
+    p.add_argument("--short", action="store_true", help="a quick, rough version (fewer steps, coarse sweep)")
     p.set_defaults(func=_experiment_run)
 
 
@@ -595,8 +596,14 @@ def _experiment_run(args: argparse.Namespace) -> int:
     from .experiments import run_experiment
 
     console = Console(stderr=True)
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                  TimeElapsedColumn(), console=console, transient=args.json) as prog:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeElapsedColumn(),
+        console=console,
+        transient=args.json,
+    ) as prog:
         tasks: dict[str, int] = {}
 
         def progress(name: str, frac: float) -> None:
@@ -605,7 +612,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
             prog.update(tasks[name], completed=frac)
 
         try:
-            figs = run_experiment(args.name, Path(args.out), args.seed, progress, args.workers)
+            figs = run_experiment(args.name, Path(args.out), args.seed, progress, args.workers, args.short)
         except RuntimeError as e:
             print(f"liptrack experiment: {e}", file=sys.stderr)
             return 1
@@ -641,12 +648,48 @@ def _print_figures(name: str, figs: dict) -> None:
     Console().print(t)
 
 
+# ---------------------------------------------------------------- liptrack bench
+def _bench_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="measure compute, emulator cost, lockstep speed, realtime jitter",
+        description="Benchmarks, side by side in one run. They never fail on timing.",
+    )
+    p.add_argument("--seconds", type=float, default=10.0, help="length of each realtime run, s")
+    p.add_argument("--short", action="store_true", help="a quick, rough run")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_bench_run)
+
+
+def _bench_run(args: argparse.Namespace) -> int:
+    import json
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from .bench import run_bench
+
+    with Progress(console=Console(stderr=True), transient=True) as prog:
+        task = prog.add_task("bench", total=1.0)
+
+        def progress(name: str, frac: float) -> None:
+            prog.update(task, completed=frac, description=name)
+
+        figs = run_bench(args.seconds, args.short, progress)
+    if args.json:
+        print(json.dumps(figs, default=float))
+    else:
+        _print_figures("bench", figs)
+    return 0
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _up_parser,
     _sim_parser,
     _controller_parser,
     _run_parser,
     _experiment_parser,
+    _bench_parser,
     _record_parser,
     _replay_parser,
     _recover_parser,

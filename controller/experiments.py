@@ -42,8 +42,12 @@ def _plt() -> Any:
 
 def _run(opts: RunOptions, out: Path, name: str, progress: Progress | None) -> RunResult:
     (out / "sessions").mkdir(parents=True, exist_ok=True)
-    opts = replace(opts, record=str(out / "sessions" / f"{name}.mcap"), keep_data=True,
-                   progress=(lambda f: progress(name, f)) if progress else None)
+    opts = replace(
+        opts,
+        record=str(out / "sessions" / f"{name}.mcap"),
+        keep_data=True,
+        progress=(lambda f: progress(name, f)) if progress else None,
+    )
     res = run_scenario(opts)
     if not res.ok:
         raise RuntimeError(f"{name}: {res.error}")
@@ -61,8 +65,7 @@ def _world(m: wire.Telemetry, p: list[float] | None) -> tuple[float, float] | No
 
 
 # ----------------------------------------------------------------- step-response
-def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float, gain: float = 1.0
-                    ) -> np.ndarray:
+def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float, gain: float = 1.0) -> np.ndarray:
     """States [x, x', p] after a p_aux step, for eqs. (22)-(24); ``gain`` scales the
     realised ZMP (p = gain / (1 + s T_p) p^d*; the paper's model has gain 1)."""
     A, B = step_response_matrices(zc, tp, kp, kd)
@@ -73,8 +76,9 @@ def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: fl
     return simulate(Ad, Bd, np.zeros(3), np.full(n, paux))[1:]
 
 
-def fit_step_response(t: np.ndarray, x: np.ndarray, p: np.ndarray, kp: float, kd: float, paux: float
-                      ) -> dict[str, float]:
+def fit_step_response(
+    t: np.ndarray, x: np.ndarray, p: np.ndarray, kp: float, kd: float, paux: float
+) -> dict[str, float]:
     """Fit the model of eqs. (22)-(23) (closed by eq. 24) to a measured step
     response (CoM x and ZMP p relative to their values before the step):
     T_p with z_c = 0.87 m (the paper's), T_p with a realisation gain, and
@@ -98,20 +102,30 @@ def fit_step_response(t: np.ndarray, x: np.ndarray, p: np.ndarray, kp: float, kd
 
     starts = [[0.02], [0.05], [0.1], [0.2]]
     v1, m1 = fit(lambda v: _model_response(v[0], Z_C, n, kp, kd, paux), starts, [0.003], [0.6])
-    v2, m2 = fit(lambda v: _model_response(v[0], Z_C, n, kp, kd, paux, v[1]),
-                 [[s[0], 0.7] for s in starts], [0.003, 0.1], [0.6, 1.5])
-    v3, _m3 = fit(lambda v: _model_response(v[0], v[1], n, kp, kd, paux, v2[1]),
-                  [[v2[0], Z_C]], [0.003, 0.4], [0.6, 1.5])
+    v2, m2 = fit(
+        lambda v: _model_response(v[0], Z_C, n, kp, kd, paux, v[1]),
+        [[s[0], 0.7] for s in starts],
+        [0.003, 0.1],
+        [0.6, 1.5],
+    )
+    v3, _m3 = fit(
+        lambda v: _model_response(v[0], v[1], n, kp, kd, paux, v2[1]), [[v2[0], Z_C]], [0.003, 0.4], [0.6, 1.5]
+    )
 
     def rms(a: np.ndarray) -> float:
         return float(np.sqrt(np.mean(a**2)))
 
     return {
-        "T_p_s": float(v1[0]), "fit_rms_com_m": rms(m1[:, 0] - x), "fit_rms_zmp_m": rms(m1[:, 2] - p),
-        "T_p_with_gain_s": float(v2[0]), "zmp_gain": float(v2[1]),
-        "fit_rms_com_with_gain_m": rms(m2[:, 0] - x), "fit_rms_zmp_with_gain_m": rms(m2[:, 2] - p),
+        "T_p_s": float(v1[0]),
+        "fit_rms_com_m": rms(m1[:, 0] - x),
+        "fit_rms_zmp_m": rms(m1[:, 2] - p),
+        "T_p_with_gain_s": float(v2[0]),
+        "zmp_gain": float(v2[1]),
+        "fit_rms_com_with_gain_m": rms(m2[:, 0] - x),
+        "fit_rms_zmp_with_gain_m": rms(m2[:, 2] - p),
         "z_c_fit_m": float(v3[1]),
-        "steady_com_m": float(np.mean(x[-100:])), "model_steady_com_m": paux / (-kp - 1),
+        "steady_com_m": float(np.mean(x[-100:])),
+        "model_steady_com_m": paux / (-kp - 1),
     }
 
 
@@ -123,9 +137,18 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
     for col, (axis, key) in enumerate((("sagittal", "p_aux_x"), ("lateral", "p_aux_y"))):
         i = 0 if axis == "sagittal" else 1
-        res = _run(RunOptions(scenario="stand", seed=seed, duration=t_step + t_after,
-                              gains={"law": "step_response", "k_p": kp, "k_d": kd},
-                              param_changes=[(t_step, {key: paux})]), out, f"step-response-{axis}", progress)
+        res = _run(
+            RunOptions(
+                scenario="stand",
+                seed=seed,
+                duration=t_step + t_after,
+                gains={"law": "step_response", "k_p": kp, "k_d": kd},
+                param_changes=[(t_step, {key: paux})],
+            ),
+            out,
+            f"step-response-{axis}",
+            progress,
+        )
         tele = [m for m in res.data["tele"] if m.zmp_meas is not None]
         t0 = res.data["t0_tick"]
         ts = np.array([(m.tick - t0) * DT for m in tele])
@@ -143,8 +166,13 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
         ax = axes[0, col]
         ax.plot(tt, (x[after] - x0) * 100, "k", lw=2, label="CoM (experiment)")
         ax.plot(tt, (p[after] - p0) * 100, "r", lw=1.5, label="ZMP (experiment)")
-        ax.plot(tt, m[:, 0] * 100, "k", lw=0.8,
-                label=f"CoM model (T_p={fit['T_p_with_gain_s'] * 1000:.0f} ms, gain {fit['zmp_gain']:.2f})")
+        ax.plot(
+            tt,
+            m[:, 0] * 100,
+            "k",
+            lw=0.8,
+            label=f"CoM model (T_p={fit['T_p_with_gain_s'] * 1000:.0f} ms, gain {fit['zmp_gain']:.2f})",
+        )
         ax.plot(tt, m[:, 2] * 100, "r--", lw=0.8, label="ZMP model")
         ax.plot(tt, m0[:, 0] * 100, color="0.6", lw=0.8, label=f"CoM model, gain 1 (T_p={fit['T_p_s'] * 1000:.0f} ms)")
         ax.set_title(f"{axis}: step response, k_p={kp}, k_d={kd}, p_aux=2 cm")
@@ -160,8 +188,11 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
     fig.savefig(out / "step-response.png", dpi=110)
     plt.close(fig)
     tps = [figs[a]["T_p_with_gain_s"] for a in ("sagittal", "lateral")]
-    degenerate = [a for a in ("sagittal", "lateral") if not 0.004 < figs[a]["T_p_with_gain_s"] < 0.59
-                  or not 0.11 < figs[a]["zmp_gain"] < 1.49]
+    degenerate = [
+        a
+        for a in ("sagittal", "lateral")
+        if not 0.004 < figs[a]["T_p_with_gain_s"] < 0.59 or not 0.11 < figs[a]["zmp_gain"] < 1.49
+    ]
     figs["fit_at_bounds"] = degenerate
     # a fit stuck on a bound identifies nothing: keep the paper's value then
     figs["suggested_T_p_s"] = 0.05 if degenerate else float(np.mean(tps))
@@ -170,8 +201,14 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
 
 
 # -------------------------------------------------------------------- walking
-def _walk_like(name: str, out: Path, opts: RunOptions, progress: Progress | None, title: str,
-               extra: Callable[[Any, RunResult], None] | None = None) -> dict[str, Any]:
+def _walk_like(
+    name: str,
+    out: Path,
+    opts: RunOptions,
+    progress: Progress | None,
+    title: str,
+    extra: Callable[[Any, RunResult], None] | None = None,
+) -> dict[str, Any]:
     res = _run(opts, out, name, progress)
     tele = [m for m in res.data["tele"] if m.state == "walking"]
     figs = res.as_dict()
@@ -209,20 +246,26 @@ def _walk_like(name: str, out: Path, opts: RunOptions, progress: Progress | None
     err_c = np.linalg.norm(com - com_r, axis=1)
     ok = ~np.isnan(zm[:, 0])
     err_z = np.linalg.norm(zm[ok] - zr[ok], axis=1)
-    figs.update(com_rms_m=float(np.sqrt(np.mean(err_c**2))), com_max_m=float(err_c.max()),
-                zmp_rms_m=float(np.sqrt(np.mean(err_z**2))), zmp_max_m=float(err_z.max()))
+    figs.update(
+        com_rms_m=float(np.sqrt(np.mean(err_c**2))),
+        com_max_m=float(err_c.max()),
+        zmp_rms_m=float(np.sqrt(np.mean(err_z**2))),
+        zmp_max_m=float(err_z.max()),
+    )
     if extra is not None:
         extra(figs, res)
     return figs
 
 
-def walk(out: Path, seed: int = 0, progress: Progress | None = None) -> dict[str, Any]:
+def walk(out: Path, seed: int = 0, progress: Progress | None = None, short: bool = False) -> dict[str, Any]:
     """Fig. 11-13: 0.265 m steps, 1.1 s."""
-    return _walk_like("walk", out, RunOptions(scenario="walk", seed=seed), progress,
-                      "walk 0.265 m / 1.1 s (Fig. 12-13)")
+    ov = {"steps": 3} if short else {}
+    return _walk_like(
+        "walk", out, RunOptions(scenario="walk", seed=seed, overrides=ov), progress, "walk 0.265 m / 1.1 s (Fig. 12-13)"
+    )
 
 
-def turn(out: Path, seed: int = 0, progress: Progress | None = None) -> dict[str, Any]:
+def turn(out: Path, seed: int = 0, progress: Progress | None = None, short: bool = False) -> dict[str, Any]:
     """Fig. 14-16: the 90 degree clockwise turn; chest and pelvis roll/pitch/yaw."""
 
     def posture(figs: dict[str, Any], res: RunResult) -> None:
@@ -258,19 +301,28 @@ def turn(out: Path, seed: int = 0, progress: Progress | None = None) -> dict[str
         ch_err = [math.hypot(m.chest_rpy[0] - m.chest_rpy_ref[0], m.chest_rpy[1] - m.chest_rpy_ref[1]) for m in tele]
         figs["chest_rms_deg"] = float(np.degrees(np.sqrt(np.mean(np.square(ch_err)))))
 
-    return _walk_like("turn", out, RunOptions(scenario="turn", seed=seed), progress,
-                      "90 degree clockwise turn (Fig. 15)", posture)
+    ov = {"steps": 3, "turn_deg": -30.0} if short else {}
+    return _walk_like(
+        "turn",
+        out,
+        RunOptions(scenario="turn", seed=seed, overrides=ov),
+        progress,
+        "90 degree clockwise turn (Fig. 15)",
+        posture,
+    )
 
 
-def pavement(out: Path, seed: int = 0, progress: Progress | None = None, rough_amp: float = 0.01
-             ) -> dict[str, Any]:
+def pavement(
+    out: Path, seed: int = 0, progress: Progress | None = None, rough_amp: float = 0.01, short: bool = False
+) -> dict[str, Any]:
     """Fig. 17-18: the flat-ground pattern (0.2 m, 1.2 s) on a 3 degree slope and on rough ground."""
     figs: dict[str, Any] = {}
     plt = _plt()
     fig, axes = plt.subplots(2, 2, figsize=(13, 7), sharex="col")
     for col, terrain in enumerate(("slope:3", f"rough:{rough_amp}:{seed + 1}")):
         name = "pavement-slope" if col == 0 else "pavement-rough"
-        res = _run(RunOptions(scenario="pavement", terrain=terrain, seed=seed), out, name, progress)
+        ov = {"steps": 3} if short else {}
+        res = _run(RunOptions(scenario="pavement", terrain=terrain, seed=seed, overrides=ov), out, name, progress)
         d = res.as_dict()
         tele = [m for m in res.data["tele"] if m.state == "walking"]
         t0 = res.data["t0_tick"]
@@ -320,19 +372,30 @@ def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, s
     if walking:
         # 4 steps; the push lands at the middle of the second single support
         at = 1.0 + 1.1 + 0.5 * 0.88
-        opts = RunOptions(scenario="walk", overrides={"steps": 4}, seed=seed, stabilizer=stabilizer,
-                          pushes=[(at, (dx * f, dy * f, 0.0), PUSH_DURATION)])
+        opts = RunOptions(
+            scenario="walk",
+            overrides={"steps": 4},
+            seed=seed,
+            stabilizer=stabilizer,
+            pushes=[(at, (dx * f, dy * f, 0.0), PUSH_DURATION)],
+        )
     else:
-        opts = RunOptions(scenario="stand", seed=seed, stabilizer=stabilizer, duration=4.0,
-                          pushes=[(0.5, (dx * f, dy * f, 0.0), PUSH_DURATION)])
+        opts = RunOptions(
+            scenario="stand",
+            seed=seed,
+            stabilizer=stabilizer,
+            duration=4.0,
+            pushes=[(0.5, (dx * f, dy * f, 0.0), PUSH_DURATION)],
+        )
     res = run_scenario(opts)
     if not res.ok:
         raise RuntimeError(res.error)
     return not res.fell
 
 
-def bisect_impulse(direction: str, walking: bool, stabilizer: bool, seed: int, workdir: Path,
-                   hi: float = 40.0, tol: float = 1.0) -> dict[str, Any]:
+def bisect_impulse(
+    direction: str, walking: bool, stabilizer: bool, seed: int, workdir: Path, hi: float = 40.0, tol: float = 1.0
+) -> dict[str, Any]:
     """Largest survivable impulse by bisection on [0, hi] (N s)."""
     lo = 0.0
     trials = []
@@ -350,9 +413,15 @@ def bisect_impulse(direction: str, walking: bool, stabilizer: bool, seed: int, w
     return {"max_impulse_ns": lo, "trials": trials}
 
 
-def push_sweep(out: Path, seed: int = 0, progress: Progress | None = None, workers: int = 1,
-               directions: tuple[str, ...] = ("forward", "backward", "sideways"), tol: float = 1.0,
-               hi: float = 40.0) -> dict[str, Any]:
+def push_sweep(
+    out: Path,
+    seed: int = 0,
+    progress: Progress | None = None,
+    workers: int = 1,
+    directions: tuple[str, ...] = ("forward", "backward", "sideways"),
+    tol: float = 1.0,
+    hi: float = 40.0,
+) -> dict[str, Any]:
     jobs = [(d, w, s) for w in (False, True) for d in directions for s in (True, False)]
     done = 0
     results: dict[str, Any] = {}
@@ -372,11 +441,22 @@ def push_sweep(out: Path, seed: int = 0, progress: Progress | None = None, worke
     table = []
     for w in ("standing", "walking"):
         for d in directions:
+            if f"{w}/{d}/on" not in results:
+                continue
             on = results[f"{w}/{d}/on"]["max_impulse_ns"]
             off = results[f"{w}/{d}/off"]["max_impulse_ns"]
             lim = ankle_limit(d)
-            table.append({"condition": w, "direction": d, "stabilizer_on_ns": on, "stabilizer_off_ns": off,
-                          "ankle_limit_ns": lim, "on_over_limit": on / lim, "off_over_limit": off / lim})
+            table.append(
+                {
+                    "condition": w,
+                    "direction": d,
+                    "stabilizer_on_ns": on,
+                    "stabilizer_off_ns": off,
+                    "ankle_limit_ns": lim,
+                    "on_over_limit": on / lim,
+                    "off_over_limit": off / lim,
+                }
+            )
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 4))
     labels = [f"{r['condition']}\n{r['direction']}" for r in table]
@@ -390,26 +470,38 @@ def push_sweep(out: Path, seed: int = 0, progress: Progress | None = None, worke
     fig.tight_layout()
     fig.savefig(out / "push-sweep.png", dpi=110)
     plt.close(fig)
-    return {"table": table, "trials": results, "push_duration_s": PUSH_DURATION, "walking_phase": WALK_PUSH_PHASE,
-            "resolution_ns": tol, "plot": "push-sweep.png"}
+    return {
+        "table": table,
+        "trials": results,
+        "push_duration_s": PUSH_DURATION,
+        "walking_phase": WALK_PUSH_PHASE,
+        "resolution_ns": tol,
+        "plot": "push-sweep.png",
+    }
 
 
 # ------------------------------------------------------------------------- all
-def run_experiment(name: str, out: Path, seed: int = 0, progress: Progress | None = None,
-                   workers: int = 1) -> dict[str, Any]:
+def run_experiment(
+    name: str, out: Path, seed: int = 0, progress: Progress | None = None, workers: int = 1, short: bool = False
+) -> dict[str, Any]:
+    """Run one experiment (or ``all``); ``short`` is a quick, rough version for tests."""
     out.mkdir(parents=True, exist_ok=True)
     if name == "step-response":
         figs = step_response(out, seed, progress)
     elif name == "walk":
-        figs = walk(out, seed, progress)
+        figs = walk(out, seed, progress, short)
     elif name == "turn":
-        figs = turn(out, seed, progress)
+        figs = turn(out, seed, progress, short)
     elif name == "pavement":
-        figs = pavement(out, seed, progress)
+        figs = pavement(out, seed, progress, short=short)
     elif name == "push-sweep":
-        figs = push_sweep(out, seed, progress, workers=workers)
+        figs = (
+            push_sweep(out, seed, progress, workers=workers, directions=("sideways",), tol=10.0, hi=20.0)
+            if short
+            else push_sweep(out, seed, progress, workers=workers)
+        )
     elif name == "all":
-        figs = {n: run_experiment(n, out, seed, progress, workers) for n in EXPERIMENTS}
+        figs = {n: run_experiment(n, out, seed, progress, workers, short) for n in EXPERIMENTS}
         (out / "summary.md").write_text(summary_markdown(figs))
     else:
         raise ValueError(f"unknown experiment {name!r}; one of {', '.join((*EXPERIMENTS, 'all'))}")
@@ -421,22 +513,33 @@ def summary_markdown(figs: dict[str, Any]) -> str:
     L = ["# liptrack: the paper's experiments", ""]
     sr = figs.get("step-response")
     if sr:
-        L += ["## Step response (Section IV-B, Fig. 9)", "",
-              f"Identified ZMP delay T_p (with a ZMP realisation gain): sagittal "
-              f"{sr['sagittal']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['sagittal']['zmp_gain']:.2f}), lateral "
-              f"{sr['lateral']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['lateral']['zmp_gain']:.2f}); paper: 50 ms. "
-              f"Fit rms CoM {sr['sagittal']['fit_rms_com_with_gain_m'] * 1000:.1f} / "
-              f"{sr['lateral']['fit_rms_com_with_gain_m'] * 1000:.1f} mm; z_c fitted "
-              f"{sr['sagittal']['z_c_fit_m']:.2f} / {sr['lateral']['z_c_fit_m']:.2f} m. "
-              f"Suggested T_p: {sr['suggested_T_p_s']:.3f} s.", "",
-              "![](step-response.png)", ""]
+        L += [
+            "## Step response (Section IV-B, Fig. 9)",
+            "",
+            f"Identified ZMP delay T_p (with a ZMP realisation gain): sagittal "
+            f"{sr['sagittal']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['sagittal']['zmp_gain']:.2f}), lateral "
+            f"{sr['lateral']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['lateral']['zmp_gain']:.2f}); paper: 50 ms. "
+            f"Fit rms CoM {sr['sagittal']['fit_rms_com_with_gain_m'] * 1000:.1f} / "
+            f"{sr['lateral']['fit_rms_com_with_gain_m'] * 1000:.1f} mm; z_c fitted "
+            f"{sr['sagittal']['z_c_fit_m']:.2f} / {sr['lateral']['z_c_fit_m']:.2f} m. "
+            f"Suggested T_p: {sr['suggested_T_p_s']:.3f} s.",
+            "",
+            "![](step-response.png)",
+            "",
+        ]
     for n, title in (("walk", "Walk (Fig. 11-13)"), ("turn", "Turn (Fig. 14-16)")):
         w = figs.get(n)
         if w:
-            L += [f"## {title}", "",
-                  f"fell: {w['fell']}, steps: {w['steps_completed']}, distance {w['distance_m']:.2f} m, "
-                  f"yaw {w['yaw_deg']:.0f} deg; CoM rms {w.get('com_rms_m', float('nan')) * 1000:.1f} mm, "
-                  f"ZMP rms {w.get('zmp_rms_m', float('nan')) * 1000:.1f} mm.", "", f"![]({n}.png)", ""]
+            L += [
+                f"## {title}",
+                "",
+                f"fell: {w['fell']}, steps: {w['steps_completed']}, distance {w['distance_m']:.2f} m, "
+                f"yaw {w['yaw_deg']:.0f} deg; CoM rms {w.get('com_rms_m', float('nan')) * 1000:.1f} mm, "
+                f"ZMP rms {w.get('zmp_rms_m', float('nan')) * 1000:.1f} mm.",
+                "",
+                f"![]({n}.png)",
+                "",
+            ]
             if n == "turn":
                 L += ["![](turn-posture.png)", ""]
     p = figs.get("pavement")
@@ -444,17 +547,25 @@ def summary_markdown(figs: dict[str, Any]) -> str:
         L += ["## Pavement (Fig. 17-18)", ""]
         for k in ("slope", "rough"):
             d = p[k]
-            L.append(f"* {d['terrain']}: fell {d['fell']}, distance {d['distance_m']:.2f} m, steps "
-                     f"{d['steps_completed']}")
+            L.append(
+                f"* {d['terrain']}: fell {d['fell']}, distance {d['distance_m']:.2f} m, steps {d['steps_completed']}"
+            )
         L += ["", "![](pavement.png)", ""]
     ps = figs.get("push-sweep")
     if ps:
-        L += ["## Push sweep", "", f"Pushes of {ps['push_duration_s']} s on the pelvis; walking: "
-              f"{ps['walking_phase']}; bisection to {ps['resolution_ns']} N s.", "",
-              "| condition | direction | on [N s] | off [N s] | LIPM ankle limit [N s] | on/limit |",
-              "|---|---|---|---|---|---|"]
+        L += [
+            "## Push sweep",
+            "",
+            f"Pushes of {ps['push_duration_s']} s on the pelvis; walking: "
+            f"{ps['walking_phase']}; bisection to {ps['resolution_ns']} N s.",
+            "",
+            "| condition | direction | on [N s] | off [N s] | LIPM ankle limit [N s] | on/limit |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in ps["table"]:
-            L.append(f"| {r['condition']} | {r['direction']} | {r['stabilizer_on_ns']:.1f} | "
-                     f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | {r['on_over_limit']:.2f} |")
+            L.append(
+                f"| {r['condition']} | {r['direction']} | {r['stabilizer_on_ns']:.1f} | "
+                f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | {r['on_over_limit']:.2f} |"
+            )
         L += ["", "![](push-sweep.png)", ""]
     return "\n".join(L)

@@ -145,7 +145,16 @@ def run_scenario(opts: RunOptions) -> RunResult:
     ctrl_p = None
     t_wall0 = time.monotonic()
     net = NetworkConfig(robot=robot, endpoint=endpoint)
-    state: dict[str, Any] = {"truth": [], "truth_full": [], "tele": [], "events": [], "fall": None, "t0_tick": None}
+    state: dict[str, Any] = {
+        "truth": [],
+        "truth_full": [],
+        "tele": [],
+        "events": [],
+        "fall": None,
+        "t0_tick": None,
+        "truth_raw": [],
+        "tele_raw": [],
+    }
     keep = opts.keep_data
     lock = threading.Lock()
     result_err = None
@@ -164,23 +173,17 @@ def run_scenario(opts: RunOptions) -> RunResult:
             ctrl_p = _spawn(ctrl_args, opts.quiet)
             procs += [sim_p, ctrl_p]
 
+            # callbacks only store the bytes: this process shares the cores with
+            # the services, so decoding waits until it is needed
             def on_truth(sample: zenoh.Sample) -> None:
-                try:
-                    m = wire.decode(sample.payload.to_bytes(), wire.Truth)
-                except wire.WireError:
-                    return
+                b = sample.payload.to_bytes()
                 with lock:
-                    state["truth"].append((m.tick, m.base_pos, m.base_quat))
-                    if keep:
-                        state["truth_full"].append(m)
+                    state["truth_raw"].append(b)
 
             def on_tele(sample: zenoh.Sample) -> None:
-                try:
-                    m = wire.decode(sample.payload.to_bytes(), wire.Telemetry)
-                except wire.WireError:
-                    return
+                b = sample.payload.to_bytes()
                 with lock:
-                    state["tele"].append(m)
+                    state["tele_raw"].append(b)
 
             def on_event(sample: zenoh.Sample) -> None:
                 try:
@@ -222,8 +225,14 @@ def run_scenario(opts: RunOptions) -> RunResult:
                         raise RuntimeError(f"{p.args[2]} exited with code {p.returncode}: {err}")
                 with lock:
                     evs = list(state["events"])
-                    tele_last = state["tele"][-1] if state["tele"] else None
-                    truth_last = state["truth"][-1] if state["truth"] else None
+                    raw_last = state["truth_raw"][-1] if state["truth_raw"] else None
+                truth_last = None
+                if raw_last is not None:
+                    try:
+                        m_ = wire.decode(raw_last, wire.Truth)
+                        truth_last = (m_.tick, m_.base_pos, m_.base_quat)
+                    except wire.WireError:
+                        pass
                 if pat_start_tick is None:
                     for e in evs:
                         if e.kind == "pattern_start":
@@ -245,11 +254,15 @@ def run_scenario(opts: RunOptions) -> RunResult:
                             wire.SimControlReply,
                         )
                     pushes_sent = True
-                while changes and pat_start_tick is not None and truth_last is not None and \
-                        truth_last[0] >= pat_start_tick + int(round(changes[0][0] / 0.005)):
+                while (
+                    changes
+                    and pat_start_tick is not None
+                    and truth_last is not None
+                    and truth_last[0] >= pat_start_tick + int(round(changes[0][0] / 0.005))
+                ):
                     _query_json(session, keys.params, changes.pop(0)[1])
                 if truth_last is not None and state["fall"] is None and _fallen(truth_last):
-                    state["fall"] = truth_last[0]
+                    state["fall"] = _first_fall(state, lock)
                 if truth_last is not None and end_tick is not None:
                     if opts.progress is not None:
                         frac = min(1.0, max(0.0, (truth_last[0] - pat_start_tick) / max(1, end_tick - pat_start_tick)))
@@ -261,8 +274,6 @@ def run_scenario(opts: RunOptions) -> RunResult:
                         break
                     if state["fall"] is not None and truth_last[0] > state["fall"] + 200:
                         break  # 1 s after the fall: enough
-                if tele_last is not None and tele_last.state == "fallen" and state["fall"] is None:
-                    pass  # the controller's view; the truth decides
             else:
                 result_err = "timeout"
             # freeze the lockstep loop (no more commands, no more ticks), let the
@@ -279,11 +290,48 @@ def run_scenario(opts: RunOptions) -> RunResult:
         if rec is not None:
             stop_procs([rec], timeout=10.0)
     wall = time.monotonic() - t_wall0
+    _decode_all(state, keep)
     res = _summarize(opts, state, wall, result_err, opts.record if rec is not None else None)
     if opts.keep_data:
-        res.data = {"truth": state["truth_full"], "tele": state["tele"], "events": state["events"],
-                    "t0_tick": state["t0_tick"]}
+        res.data = {
+            "truth": state["truth_full"],
+            "tele": state["tele"],
+            "events": state["events"],
+            "t0_tick": state["t0_tick"],
+        }
     return res
+
+
+def _decode_all(state: dict[str, Any], keep: bool) -> None:
+    for b in state["truth_raw"]:
+        try:
+            m = wire.decode(b, wire.Truth)
+        except wire.WireError:
+            continue
+        state["truth"].append((m.tick, m.base_pos, m.base_quat))
+        if keep:
+            state["truth_full"].append(m)
+    for b in state["tele_raw"]:
+        try:
+            state["tele"].append(wire.decode(b, wire.Telemetry))
+        except wire.WireError:
+            continue
+    state["truth_raw"] = state["tele_raw"] = []
+
+
+def _first_fall(state: dict[str, Any], lock: threading.Lock) -> int:
+    """Tick of the first truth sample showing a fall (searching back a little)."""
+    with lock:
+        recent = list(state["truth_raw"][-400:])
+    for b in recent:
+        try:
+            m = wire.decode(b, wire.Truth)
+        except wire.WireError:
+            continue
+        if _fallen((m.tick, m.base_pos, m.base_quat)):
+            return m.tick
+    m = wire.decode(recent[-1], wire.Truth)
+    return m.tick
 
 
 def _fallen(truth: tuple[int, list[float], list[float]]) -> bool:

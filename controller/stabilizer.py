@@ -262,8 +262,15 @@ class Stabilizer:
         # ---- 3. posture/force layer ------------------------------------------
         out = fr.copy()
         if fb:
-            dist = distribute(p_star_c, pr_g, pl_g, poly_r, poly_l, kin.mass,
-                              fz_meas=(float(fr_g[2]), float(fl_g[2])) if g.distribute_measured else None)
+            dist = distribute(
+                p_star_c,
+                pr_g,
+                pl_g,
+                poly_r,
+                poly_l,
+                kin.mass,
+                fz_meas=(float(fr_g[2]), float(fl_g[2])) if g.distribute_measured else None,
+            )
             # foot torque targets in each sole's frame (reaction torques about the sole point)
             tau_ref_r = Rr_g.T @ dist.tau_r
             tau_ref_l = Rl_g.T @ dist.tau_l
