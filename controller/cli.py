@@ -86,6 +86,19 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=float, metavar="K", help="scale all sensor noise by K (0 = noiseless)")
     p.add_argument("--watchdog", type=float, metavar="S", help="command watchdog, s (default 0.1)")
     p.add_argument("--no-truth", action="store_true", help="do not publish ground truth")
+    p.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        metavar="AT_S:FX,FY,FZ:DUR_S",
+        help="push the pelvis at robot time AT_S (repeatable)",
+    )
+    g = p.add_argument_group("network trouble on the sensor topic (reliability tests)")
+    g.add_argument("--net-drop", type=float, metavar="P", help="drop this fraction of sensor messages")
+    g.add_argument("--net-delay", type=float, metavar="S", help="delay sensor messages by S seconds")
+    g.add_argument("--net-jitter", type=float, metavar="S", help="+- jitter on the delay, s")
+    g.add_argument("--net-dup", type=float, metavar="P", help="duplicate this fraction")
+    g.add_argument("--net-reorder", type=float, metavar="P", help="reorder this fraction")
     p.set_defaults(func=_sim_run)
 
 
@@ -106,6 +119,28 @@ def _sim_run(args: argparse.Namespace) -> int:
         s = replace(s, watchdog_s=args.watchdog)
     if args.no_truth:
         s = replace(s, publish_truth=False)
+    if args.push:
+        from .config import PushConfig
+        from .run import parse_push
+
+        try:
+            pushes = [parse_push(p) for p in args.push]
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        s = replace(s, pushes=s.pushes + tuple(PushConfig(at_s=a, force_n=f, duration_s=d) for a, f, d in pushes))
+    nf = s.net_faults
+    for opt, field_ in (
+        ("net_drop", "drop"),
+        ("net_delay", "delay_s"),
+        ("net_jitter", "jitter_s"),
+        ("net_dup", "duplicate"),
+        ("net_reorder", "reorder"),
+    ):
+        v = getattr(args, opt)
+        if v is not None:
+            nf = replace(nf, **{field_: v})
+    nf.validate()
+    s = replace(s, net_faults=nf)
     s.validate()
     return main(replace(cfg, sim=s), stop_on_signals())
 
@@ -683,6 +718,38 @@ def _bench_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- liptrack soak
+def _soak_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "soak",
+        help="run the realtime system for a long time and report its health",
+        description="Realtime emulator and controller with periodic walks, pushes and gain "
+        "changes; reports late ticks over time, memory growth and lost messages.",
+    )
+    p.add_argument("--minutes", type=float, default=5.0)
+    p.add_argument("--record", action="store_true", help="run the recorder too")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_soak_run)
+
+
+def _soak_run(args: argparse.Namespace) -> int:
+    import json
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from .soak import soak
+
+    with Progress(console=Console(stderr=True), transient=True) as prog:
+        task = prog.add_task("soak", total=1.0)
+        res = soak(args.minutes, lambda f: prog.update(task, completed=f), args.record)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        _print_figures("soak", {k: v for k, v in res.items() if k not in ("samples", "actions")})
+    return 0
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _up_parser,
     _sim_parser,
@@ -690,6 +757,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _run_parser,
     _experiment_parser,
     _bench_parser,
+    _soak_parser,
     _record_parser,
     _replay_parser,
     _recover_parser,

@@ -92,6 +92,23 @@ class PushConfig:
 
 
 @dataclass(frozen=True)
+class NetFaultConfig:
+    """Injected trouble on the sensor topic (for reliability tests); off by default."""
+
+    drop: float = 0.0
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+
+    def validate(self) -> None:
+        for n in ("drop", "duplicate", "reorder"):
+            check(0.0 <= getattr(self, n) <= 0.5, n, "must be a probability in [0, 0.5]")
+        check(0.0 <= self.delay_s <= 0.05, "delay_s", "must be in [0, 0.05] s")
+        check(0.0 <= self.jitter_s <= self.delay_s or self.jitter_s == 0.0, "jitter_s", "must be in [0, delay_s]")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """The robot emulator."""
 
@@ -119,6 +136,7 @@ class SimConfig:
     status_period_s: float = 0.1
     publish_truth: bool = True
     pushes: tuple[PushConfig, ...] = ()
+    net_faults: NetFaultConfig = field(default_factory=NetFaultConfig)
 
     def validate(self) -> None:
         check(0.0005 <= self.dt <= 0.05, "dt", "must be in [0.0005, 0.05] s")

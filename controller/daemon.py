@@ -436,6 +436,7 @@ class ControllerService:
         self.q_params = session.declare_queryable(k.params, lambda q: self._enqueue("params", q))
         self.token = session.liveliness().declare_token(k.alive_ctrl)
         self.sim_alive = False
+        self.sim_seen = False
         self.sub_alive = session.liveliness().declare_subscriber(k.alive_sim, self._on_alive, history=True)
         # telemetry off the tick path
         self.tele_q: queue.Queue[wire.Telemetry | None] = queue.Queue(maxsize=200)
@@ -460,6 +461,7 @@ class ControllerService:
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         self.sim_alive = sample.kind == zenoh.SampleKind.PUT
+        self.sim_seen = self.sim_seen or self.sim_alive
         self.wake.set()
 
     def _tele_loop(self) -> None:
@@ -588,7 +590,10 @@ class ControllerService:
             payload = self.sensor_in.take()
             now = time.monotonic()
             if payload is None:
-                if now - self.last_sensor_wall > self.c.sensor_timeout_s and core.state not in ("idle", "no_sensors"):
+                gone = self.sim_seen and not self.sim_alive  # liveliness: a killed emulator shows at once
+                # lockstep: a lost message is republished by the emulator after 50 ms: wait longer
+                timeout = self.c.sensor_timeout_s if realtime else max(self.c.sensor_timeout_s, 0.2)
+                if (gone or now - self.last_sensor_wall > timeout) and core.state not in ("idle", "no_sensors"):
                     self.prev_state = core.state
                     core.set_state(
                         "no_sensors",

@@ -71,6 +71,11 @@ class SimService:
         self.last_cmd_wall = time.monotonic()
         self._last_status = 0.0
         self._sensor_bytes = b""
+        nf = cfg.sim.net_faults
+        from .faults import FaultyLink, NetFaults
+
+        faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
+        self.link = FaultyLink(faults, self.pub_sensors.put) if faults.active else None
 
     # ------------------------------------------------------------ callbacks
     def _on_query(self, query: zenoh.Query) -> None:
@@ -105,7 +110,10 @@ class SimService:
 
     def publish_sensors(self) -> None:
         self._sensor_bytes = wire.encode(self.emu.sensors())
-        self.pub_sensors.put(self._sensor_bytes)
+        if self.link is not None:
+            self.link.send(self._sensor_bytes)
+        else:
+            self.pub_sensors.put(self._sensor_bytes)
         if self.scfg.publish_truth:
             self.pub_truth.put(wire.encode(self.emu.truth()))
 
@@ -278,6 +286,8 @@ class SimService:
             self.maybe_status()
 
     def close(self) -> None:
+        if self.link is not None:
+            self.link.close()
         for h in (self.token, self.queryable, self.sub_cmd):
             try:
                 h.undeclare()
