@@ -54,6 +54,7 @@ def add_common(p: argparse.ArgumentParser) -> None:
         default=[],
         help="also connect to this Zenoh endpoint, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
     )
+    p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, access control) applied first")
     p.add_argument("-v", "--verbose", action="count", default=0)
     p.add_argument("-q", "--quiet", action="store_true")
 
@@ -67,6 +68,8 @@ def config_from_args(args: argparse.Namespace) -> Config:
         net = replace(net, endpoint=args.endpoint)
     if args.connect:
         net = replace(net, connect=net.connect + tuple(args.connect))
+    if getattr(args, "zenoh_config", None):
+        net = replace(net, zenoh_config=args.zenoh_config)
     net.validate()
     return replace(cfg, network=net)
 
@@ -750,6 +753,34 @@ def _soak_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# -------------------------------------------------------------- liptrack router
+def _router_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "router",
+        help="run a Zenoh router (where zenohd is not installed)",
+        description="A Zenoh router from the Zenoh library: point services at it with "
+        "--connect tcp/HOST:PORT or $LIPTRACK_CONNECT. Loopback only by default.",
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="LOCATOR",
+        help="listen endpoint (default tcp/127.0.0.1:7447; repeatable)",
+    )
+    p.add_argument("--connect", action="append", default=[], metavar="LOCATOR", help="another router to join")
+    p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, access control) applied first")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=_router_run)
+
+
+def _router_run(args: argparse.Namespace) -> int:
+    from .router import main
+
+    return main(args.listen or ["tcp/127.0.0.1:7447"], args.connect, stop_on_signals(), args.zenoh_config)
+
+
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _up_parser,
     _sim_parser,
@@ -758,6 +789,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _experiment_parser,
     _bench_parser,
     _soak_parser,
+    _router_parser,
     _record_parser,
     _replay_parser,
     _recover_parser,

@@ -141,6 +141,9 @@ class Dashboard:
     # -------------------------------------------------------------------- GUI
     def _build_gui(self) -> None:
         g = self.server.gui
+        self.gui_robot = g.add_dropdown(
+            "Robot", (self.robot,), initial_value=self.robot, hint="robots seen on the Zenoh network (liptrack/<robot>)"
+        )
         self.gui_status = g.add_markdown("connecting...")
         tabs = g.add_tab_group()
         with tabs.add_tab("Live"):
@@ -212,6 +215,11 @@ class Dashboard:
         return ok
 
     def _wire_gui(self) -> None:
+        @self.gui_robot.on_update
+        def _(_e: Any) -> None:
+            if self.gui_robot.value != self.robot:
+                self.switch_robot(str(self.gui_robot.value))
+
         @self.gui_start.on_click
         def _(_e: Any) -> None:
             if self._check_token():
@@ -486,10 +494,42 @@ class Dashboard:
             self.session.liveliness().declare_subscriber(k.alive_all, self._on_alive, history=True),
         ]
         self.token_alive = self.session.liveliness().declare_token(k.alive_dashboard)
+        if not getattr(self, "_robots_sub", None):
+            self.robots_changed = False
+            self._robots_sub = self.session.liveliness().declare_subscriber(
+                f"{wire.PREFIX}/*/alive/*", self._on_any_alive, history=True
+            )
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         self.live.alive[name] = sample.kind == zenoh.SampleKind.PUT
+
+    def _on_any_alive(self, sample: zenoh.Sample) -> None:
+        parts = str(sample.key_expr).split("/")
+        if len(parts) >= 4 and sample.kind == zenoh.SampleKind.PUT and parts[1] not in self.live.robots:
+            self.live.robots.add(parts[1])
+            self.robots_changed = True
+
+    def switch_robot(self, robot: str) -> None:
+        """Show another robot of the network: resubscribe under liptrack/<robot>."""
+        for sub in self.subs:
+            try:
+                sub.undeclare()
+            except Exception:
+                pass
+        try:
+            self.token_alive.undeclare()
+        except Exception:
+            pass
+        self.robot = robot
+        self.keys = wire.Keys(robot)
+        history = self.live.history.__class__(self.cfg.dashboard.window_s)
+        robots = self.live.robots
+        self.live = Live(history=history)
+        self.live.robots = robots
+        self.form = ParamForm()
+        self._subscribe()
+        self._refresh_params()
 
     # ------------------------------------------------------------------ loop
     def run(self, stop: threading.Event) -> None:
@@ -521,6 +561,9 @@ class Dashboard:
                 self.show_replay_frame()
             if now - last_status > 0.5:
                 last_status = now
+                if self.robots_changed:
+                    self.robots_changed = False
+                    self.gui_robot.options = tuple(sorted(self.live.robots | {self.robot}))
                 self.gui_status.content = status_markdown(live) + (
                     f"  \n**replay:** {self.replay_t:.2f} s" if self.source == "replay" else ""
                 )
