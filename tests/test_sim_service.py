@@ -49,11 +49,23 @@ def test_lockstep_client_drives_robot_and_control_ops():
         ticks = [m.tick for m in got]
         assert ticks[:5] == [0, 1, 2, 3, 4] and ticks[-1] == 399  # no tick skipped
         assert wall < 30
+
         # control: status, push, terrain, reset, bad request
-        st = wire.decode(
-            query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="status"))), wire.SimControlReply
-        )
+        def status() -> wire.SimControlReply:
+            return wire.decode(
+                query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="status"))),
+                wire.SimControlReply,
+            )
+
+        # the query may overtake the last command: wait for the step it triggers
+        t_end = time.monotonic() + 5.0
+        st = status()
+        while st.status.tick < 400 and time.monotonic() < t_end:
+            time.sleep(0.01)
+            st = status()
         assert st.ok and st.status.mode == "lockstep" and st.status.tick == 400
+        time.sleep(0.3)
+        assert status().status.tick == 400  # lockstep: no command, no step
         r = wire.decode(
             query(
                 s,
