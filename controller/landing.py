@@ -16,7 +16,9 @@ and forward kinematics only:
 * a swing foot that has not touched down by the pattern's landing time keeps
   searching downwards at ``search_speed`` down to ``max_offset_m``;
 * at touchdown the ground height under it is measured by kinematics relative
-  to the support foot;
+  to the support foot, and measured again at the end of the double support
+  (loads swapped); the mean of the two cancels the soles' compression, which
+  would otherwise add a few millimetres per step;
 * the pattern is anchored on the support foot's ground (Section IV-A's
   "keeping track of the ground frame"): pelvis and feet are raised by the
   anchor, which moves smoothly (time constant ``anchor_t``) between feet.
@@ -38,7 +40,8 @@ class LandingParams:
     search_speed: float = 0.05
     """Downward search speed of a late foot, m/s."""
     max_offset_m: float = 0.05
-    """Largest ground height adaptation, m."""
+    """Largest ground height difference between the feet (a step up or down), m.
+    The ground under the robot as a whole is not limited (a long slope)."""
     anchor_t: float = 0.15
     """Time constant of the anchor moving between feet, s."""
     rest_n: float = 20.0
@@ -55,6 +58,8 @@ class FootLanding:
     """In contact since its last touchdown (True at start: standing)."""
     lift: float = 0.0
     """Height added to a foot that landed early, m (eq. 14 on its force)."""
+    td_delta: float | None = None
+    """Its height above the other sole by kinematics at touchdown, m (None once used)."""
 
 
 @dataclass
@@ -62,6 +67,7 @@ class LandingState:
     r: FootLanding = field(default_factory=FootLanding)
     l: FootLanding = field(default_factory=FootLanding)
     anchor: float = 0.0
+    prev_support: str = "double"
     early: int = 0
     late: int = 0
 
@@ -103,18 +109,27 @@ def landing_step(
         sup = support
         sw = "left" if sup == "right" else "right"
         f_sup, f_sw = feet[sup], feet[sw]
+        if st.prev_support == "double" and f_sup.td_delta is not None:
+            # End of double support: the new support foot now carries the load and
+            # the old one almost none, the opposite of touchdown. The soles'
+            # compression biases the two measurements by opposite amounts: average.
+            d2 = _clip(zfk[sup] - zfk[sw], params.max_offset_m)
+            f_sup.ground = f_sw.ground + 0.5 * (f_sup.td_delta + d2)
+            f_sup.td_delta = None
         f_sup.touched = True
         f_sup.lift += relax * (0.0 - f_sup.lift)
         target_anchor = f_sup.ground
         if swing_progress is not None and swing_progress < 0.5:
             # lift-off and rise: aim at the support foot's ground
             f_sw.touched = False
+            f_sw.td_delta = None
             f_sw.lift = 0.0
             f_sw.ground = f_sup.ground
         elif not f_sw.touched and fz[sw] > params.touch_n:
             # early touchdown: measure the ground there
             f_sw.touched = True
-            f_sw.ground = _clip(f_sup.ground + (zfk[sw] - zfk[sup]), params.max_offset_m)
+            f_sw.td_delta = _clip(zfk[sw] - zfk[sup], params.max_offset_m)
+            f_sw.ground = f_sup.ground + f_sw.td_delta
             st.early += 1
         if f_sw.touched and swing_progress is not None and swing_progress >= 0.5:
             # rest on the floor: eq. (14) on the vertical force, target rest_n
@@ -130,11 +145,13 @@ def landing_step(
                 continue
             if fz[side] > params.touch_n:
                 f.touched = True
-                f.ground = _clip(other.ground + (zfk[side] - zfk[other_side]), params.max_offset_m)
-            elif f.ground > -params.max_offset_m:
+                f.td_delta = _clip(zfk[side] - zfk[other_side], params.max_offset_m)
+                f.ground = other.ground + f.td_delta
+            elif f.ground > other.ground - params.max_offset_m:
                 if f.ground == other.ground:
                     st.late += 1
                 f.ground -= params.search_speed * dt  # late: keep going down
+    st.prev_support = support
     st.anchor += relax * (target_anchor - st.anchor)
     return LandingOut(st.r.ground + st.r.lift, st.l.ground + st.l.lift, st.anchor)
 

@@ -76,7 +76,7 @@ class Emulator:
         self.s_force = {s: sensor_slice(C.FORCE_SENSORS[s]) for s in C.SIDES}
         self.s_torque = {s: sensor_slice(C.TORQUE_SENSORS[s]) for s in C.SIDES}
         self.pelvis = m.body(C.ROOT_BODY).id
-        self.floor = m.geom(C.FLOOR_GEOM).id
+        self.ground_geoms = frozenset(int(g) for g in np.flatnonzero(m.geom_bodyid == 0))
         self.sole_geom = {s: m.geom(C.SOLE_GEOMS[s]).id for s in C.SIDES}
         self.sole_site = {s: m.site(C.SOLE_SITES[s]).id for s in C.SIDES}
         self.key_stand = m.key(C.STAND_KEYFRAME).id
@@ -214,17 +214,19 @@ class Emulator:
         cop_num = np.zeros(2)
         contact = {"r": False, "l": False}
         sole_of = {g: s for s, g in self.sole_geom.items()}
+        ground = self.ground_geoms
         for i in range(d.ncon):
             c = d.contact[i]
-            if self.floor not in (c.geom1, c.geom2):
+            g1_ground = c.geom1 in ground
+            if not g1_ground and c.geom2 not in ground:
                 continue
             mujoco.mj_contactForce(m, d, i, self._cf)
             # contact frame -> world; the force acts on geom2 by geom1
             frame = c.frame.reshape(3, 3)
             f_world = frame.T @ self._cf[:3]
-            if c.geom1 != self.floor:  # floor is geom2: reaction on the robot flips
+            if not g1_ground:  # the ground is geom2: reaction on the robot flips
                 f_world = -f_world
-            other = c.geom2 if c.geom1 == self.floor else c.geom1
+            other = c.geom2 if g1_ground else c.geom1
             s = sole_of.get(other)
             if s is not None:
                 contact[s] = True

@@ -5,9 +5,12 @@ Spec strings (config ``sim.terrain``, ``--terrain``, the control queryable):
 * ``flat``: the floor plane z = 0.
 * ``slope:DEG``: flat up to ``slope_start_m`` along +x, then uphill along +x at
   DEG degrees (negative = downhill), as the paper's 3 degree pavement (Fig. 18).
-* ``rough:AMPLITUDE_M:SEED``: pavement-like unevenness: smooth random bumps of
-  peak-to-peak height about AMPLITUDE_M (e.g. 0.01), reproducible by SEED; a
-  flat patch around the start so the robot starts on level ground.
+* ``rough:AMPLITUDE_M:SEED``: pavement: square tiles of random height and small
+  random tilt, peak to peak at most AMPLITUDE_M (e.g. 0.01), reproducible by
+  SEED; level tiles around the start so the robot starts on level ground.
+
+In MuJoCo every terrain is made of boxes (:func:`boxes`), exact planes; the
+height map (:func:`height_map`) describes the same surface for rendering.
 """
 
 from __future__ import annotations
@@ -17,12 +20,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Height-field extent (m) and resolution: covers every built-in pattern.
+from .constants import FLOOR_GEOM
+
+# Extent (m) and resolution of the terrain and of its height map: covers every built-in pattern.
 HFIELD_X = (-2.0, 8.0)
 HFIELD_Y = (-4.0, 4.0)
 HFIELD_CELL = 0.02
-HFIELD_BASE = 0.5  # thickness below z=0, m (MuJoCo's hfield "base")
 START_FLAT_RADIUS = 0.35  # m of level ground around the start on rough terrain
+TILE = 0.25  # side of a paving tile on rough terrain, m
+TILES_X = (-1.0, 6.0)  # extent of the paved area, m
+TILES_Y = (-2.0, 2.0)
+OUTSIDE_TILES_Z = -0.05  # the ground plane around the paved area, m
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,95 @@ def grid() -> tuple[np.ndarray, np.ndarray]:
     return np.linspace(*HFIELD_X, nx), np.linspace(*HFIELD_Y, ny)
 
 
+@dataclass(frozen=True)
+class Box:
+    """A static box of the terrain: centre (m), half sizes (m), orientation as
+    roll/pitch about the world x/y axes (rad)."""
+
+    name: str
+    pos: tuple[float, float, float]
+    half: tuple[float, float, float]
+    pitch: float = 0.0
+    roll: float = 0.0
+
+
+@dataclass(frozen=True)
+class Tile:
+    """A paving tile: square of side TILE centred at (cx, cy); its top surface
+    is the plane z = h + sx (x - cx) + sy (y - cy) (heights m, slopes m/m)."""
+
+    cx: float
+    cy: float
+    h: float
+    sx: float
+    sy: float
+
+
+def tiles(terrain: Terrain) -> list[Tile]:
+    """The paving tiles of a ``rough`` terrain (empty otherwise).
+
+    Tiles of side :data:`TILE` over :data:`TILES_X` x :data:`TILES_Y`, each with
+    a random height and a small random tilt, so that every top surface stays
+    within +-amplitude/2 (peak to peak <= amplitude): pavement, with small steps
+    between tiles and inclinations up to about 1 degree per cm of amplitude.
+    Tiles touching the disc of :data:`START_FLAT_RADIUS` are level at z = 0.
+    """
+    if terrain.kind != "rough":
+        return []
+    rng = np.random.default_rng(terrain.seed)
+    amp = terrain.amplitude_m
+    half = TILE / 2
+    out = []
+    nx = int(round((TILES_X[1] - TILES_X[0]) / TILE))
+    ny = int(round((TILES_Y[1] - TILES_Y[0]) / TILE))
+    for j in range(ny):
+        for i in range(nx):
+            cx = TILES_X[0] + (i + 0.5) * TILE
+            cy = TILES_Y[0] + (j + 0.5) * TILE
+            h, sx, sy = rng.uniform(-amp / 4, amp / 4), rng.uniform(-1, 1), rng.uniform(-1, 1)
+            # tilt: corners rise at most amp/4 above the centre
+            scale = (amp / 4) / (half * (abs(sx) + abs(sy)) + 1e-12)
+            sx, sy = sx * scale * rng.uniform(0.3, 1.0), sy * scale * rng.uniform(0.3, 1.0)
+            nearest = math.hypot(max(abs(cx) - half, 0.0), max(abs(cy) - half, 0.0))
+            if nearest < START_FLAT_RADIUS:
+                h = sx = sy = 0.0
+            out.append(Tile(cx, cy, h, sx, sy))
+    return out
+
+
+def boxes(terrain: Terrain, slope_start_m: float = 0.6) -> list[Box]:
+    """The static boxes that make the terrain in MuJoCo (empty for ``flat``:
+    the scene's plane). Boxes rather than a height field: MuJoCo's height field
+    makes one contact per prism under a sole (about fifty), which stiffens and
+    chatters the soft sole contact; box-box contacts behave as the plane does."""
+    depth = 0.25  # half thickness of the ground boxes, m
+    if terrain.kind == "slope":
+        th = math.radians(terrain.slope_deg)
+        x0, x1 = HFIELD_X
+        y_half = (HFIELD_Y[1] - HFIELD_Y[0]) / 2
+        flat_len = (slope_start_m - x0) / 2
+        out = [Box(FLOOR_GEOM, (x0 + flat_len, 0.0, -depth), (flat_len, y_half, depth))]
+        L = (x1 - slope_start_m) / math.cos(th) / 2
+        # top surface through (slope_start, 0), rising along +x at th
+        cx = slope_start_m + L * math.cos(th) + depth * math.sin(th)
+        cz = L * math.sin(th) - depth * math.cos(th)
+        out.append(Box("terrain_slope", (cx, 0.0, cz), (L, y_half, depth), pitch=-th))
+        return out
+    if terrain.kind == "rough":
+        out = []
+        half = TILE / 2
+        for k, t in enumerate(tiles(terrain)):
+            pitch = -math.atan(t.sx)
+            roll = math.atan(t.sy)
+            # centre below the top surface's centre by depth along the tile's normal
+            n = np.array([-t.sx, -t.sy, 1.0]) / math.sqrt(1 + t.sx**2 + t.sy**2)
+            c = np.array([t.cx, t.cy, t.h]) - depth * n
+            centre = (float(c[0]), float(c[1]), float(c[2]))
+            out.append(Box(f"terrain_tile_{k}", centre, (half, half, depth), pitch, roll))
+        return out
+    return []
+
+
 def height_map(terrain: Terrain, slope_start_m: float = 0.6) -> np.ndarray:
     """Heights (m) on :func:`grid`, shape (ny, nx), row = y, column = x."""
     xs, ys = grid()
@@ -83,42 +180,31 @@ def height_map(terrain: Terrain, slope_start_m: float = 0.6) -> np.ndarray:
         return np.zeros_like(X)
     if terrain.kind == "slope":
         return np.maximum(X - slope_start_m, 0.0) * math.tan(math.radians(terrain.slope_deg))
-    rng = np.random.default_rng(terrain.seed)
-    # Pavement: a sum of smooth random bumps of 0.1-0.4 m wavelength.
-    h = np.zeros_like(X)
-    for _ in range(24):
-        k = rng.uniform(2 * math.pi / 0.4, 2 * math.pi / 0.1)
-        th = rng.uniform(0, 2 * math.pi)
-        ph = rng.uniform(0, 2 * math.pi)
-        h += np.sin(k * (X * math.cos(th) + Y * math.sin(th)) + ph)
-    h -= h.mean()
-    span = h.max() - h.min()
-    if span > 0:
-        h *= terrain.amplitude_m / span
-    r = np.hypot(X, Y)
-    blend = np.clip((r - START_FLAT_RADIUS) / 0.2, 0.0, 1.0)
-    return h * blend
+    return _tile_heights(terrain, X, Y)
+
+
+def _tile_heights(terrain: Terrain, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Heights of the tiles' top surfaces at points X, Y (OUTSIDE_TILES_Z off the
+    paved area). A point is on the tile ``floor((x - x0) / TILE)``."""
+    ts = tiles(terrain)
+    nx = int(round((TILES_X[1] - TILES_X[0]) / TILE))
+    ny = int(round((TILES_Y[1] - TILES_Y[0]) / TILE))
+    i = np.floor((X - TILES_X[0]) / TILE).astype(int)
+    j = np.floor((Y - TILES_Y[0]) / TILE).astype(int)
+    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    k = np.where(inside, j * nx + i, 0)
+    h = np.array([t.h for t in ts])[k]
+    sx = np.array([t.sx for t in ts])[k]
+    sy = np.array([t.sy for t in ts])[k]
+    cx = np.array([t.cx for t in ts])[k]
+    cy = np.array([t.cy for t in ts])[k]
+    return np.where(inside, h + sx * (X - cx) + sy * (Y - cy), OUTSIDE_TILES_Z)
 
 
 def height_at(terrain: Terrain, x: float, y: float, slope_start_m: float = 0.6) -> float:
-    """Terrain height at one point (m), matching :func:`height_map` on its grid."""
+    """Terrain height at one point (m), exact."""
     if terrain.kind == "flat":
         return 0.0
     if terrain.kind == "slope":
         return max(x - slope_start_m, 0.0) * math.tan(math.radians(terrain.slope_deg))
-    xs, ys = grid()
-    h = height_map(terrain, slope_start_m)
-    return float(_bilinear(h, xs, ys, x, y))
-
-
-def _bilinear(h: np.ndarray, xs: np.ndarray, ys: np.ndarray, x: float, y: float) -> float:
-    i = np.clip(np.searchsorted(xs, x) - 1, 0, len(xs) - 2)
-    j = np.clip(np.searchsorted(ys, y) - 1, 0, len(ys) - 2)
-    tx = (x - xs[i]) / (xs[i + 1] - xs[i])
-    ty = (y - ys[j]) / (ys[j + 1] - ys[j])
-    return (
-        h[j, i] * (1 - tx) * (1 - ty)
-        + h[j, i + 1] * tx * (1 - ty)
-        + h[j + 1, i] * (1 - tx) * ty
-        + h[j + 1, i + 1] * tx * ty
-    )
+    return float(_tile_heights(terrain, np.array(x, dtype=float), np.array(y, dtype=float)))
