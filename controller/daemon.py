@@ -183,9 +183,18 @@ class Core:
             replace(BUILTIN_GAITS[name], **ov).validate()
         except ValueError as e:
             raise ValueError(f"pattern parameters: {e}") from None
-        self.queued = self.executor.submit(builtin_cached, name, self.kin, self.dt, None, True, **ov)
+        self.queued = self.executor.submit(self._generate, name, ov)
         self.queued_name = name
         return f"pattern {name} queued"
+
+    _gen_kin: Kinematics | None = None
+
+    def _generate(self, name: str, overrides: dict[str, Any]) -> Pattern:
+        """Runs in the pattern thread, with its own kinematics: Pinocchio's data
+        is not thread-safe, and the tick thread uses ``self.kin`` meanwhile."""
+        if self._gen_kin is None:
+            self._gen_kin = Kinematics()
+        return builtin_cached(name, self._gen_kin, self.dt, None, True, **overrides)
 
     def request_stop(self) -> str:
         if self.state == "walking":

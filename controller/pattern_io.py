@@ -289,14 +289,25 @@ def load_npz(path: Path) -> Pattern:
     return Pattern(name=h["name"], dt=h["dt"], z_c=h["z_c"], footsteps=steps, meta=meta, **arrays)
 
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
+LIPM_SANITY_M = 0.1
+"""A generated pattern whose CoM and ZMP break the LIPM equation by more is refused, m."""
+
+
+def lipm_error(pattern: Pattern) -> float:
+    """Largest distance (m) between the ZMP and x - (z_c / g) x'' of the CoM."""
+    x = pattern.com[:, :2]
+    if len(x) < 3:
+        return 0.0
+    acc = (x[2:] - 2 * x[1:-1] + x[:-2]) / (pattern.dt * pattern.dt)
+    return float(np.linalg.norm(x[1:-1] - (pattern.z_c / 9.81) * acc - pattern.zmp[1:-1], axis=1).max())
 
 
 def _generator_source_hash() -> str:
     """The cache is keyed by the generator's own source too: edit it, regenerate."""
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
-    for name in ("pattern.py", "preview.py", "footsteps.py", "kinematics.py"):
+    for name in ("pattern.py", "preview.py", "footsteps.py", "kinematics.py", "pattern_io.py"):
         h.update((here / name).read_bytes())
     return h.hexdigest()[:16]
 
@@ -323,6 +334,10 @@ def builtin_cached(
         except Exception:
             pass  # a bad cache entry is regenerated
     pat = generate(name, gait, kin, dt=dt, duration_s=duration_s)
+    err = lipm_error(pat)
+    if err > LIPM_SANITY_M:
+        # never play (or cache) a broken pattern; pattern_check has the full checks
+        raise RuntimeError(f"generated {name} pattern breaks the LIPM equation by {err * 1000:.0f} mm")
     if use_cache:
         try:
             save_npz(pat, path)

@@ -23,9 +23,9 @@ import numpy as np
 from .constants import FLOOR_GEOM
 
 # Extent (m) and resolution of the terrain and of its height map: covers every built-in pattern.
-HFIELD_X = (-2.0, 8.0)
-HFIELD_Y = (-4.0, 4.0)
-HFIELD_CELL = 0.02
+GROUND_X = (-2.0, 8.0)
+GROUND_Y = (-4.0, 4.0)
+GROUND_CELL = 0.02
 START_FLAT_RADIUS = 0.35  # m of level ground around the start on rough terrain
 TILE = 0.25  # side of a paving tile on rough terrain, m
 TILES_X = (-1.0, 6.0)  # extent of the paved area, m
@@ -77,10 +77,10 @@ def parse_terrain(spec: str) -> Terrain:
 
 
 def grid() -> tuple[np.ndarray, np.ndarray]:
-    """x (ncol) and y (nrow) coordinates of the height-field samples, m."""
-    nx = int(round((HFIELD_X[1] - HFIELD_X[0]) / HFIELD_CELL)) + 1
-    ny = int(round((HFIELD_Y[1] - HFIELD_Y[0]) / HFIELD_CELL)) + 1
-    return np.linspace(*HFIELD_X, nx), np.linspace(*HFIELD_Y, ny)
+    """x (ncol) and y (nrow) coordinates of the height-map samples, m."""
+    nx = int(round((GROUND_X[1] - GROUND_X[0]) / GROUND_CELL)) + 1
+    ny = int(round((GROUND_Y[1] - GROUND_Y[0]) / GROUND_CELL)) + 1
+    return np.linspace(*GROUND_X, nx), np.linspace(*GROUND_Y, ny)
 
 
 @dataclass(frozen=True)
@@ -147,8 +147,8 @@ def boxes(terrain: Terrain, slope_start_m: float = 0.6) -> list[Box]:
     depth = 0.25  # half thickness of the ground boxes, m
     if terrain.kind == "slope":
         th = math.radians(terrain.slope_deg)
-        x0, x1 = HFIELD_X
-        y_half = (HFIELD_Y[1] - HFIELD_Y[0]) / 2
+        x0, x1 = GROUND_X
+        y_half = (GROUND_Y[1] - GROUND_Y[0]) / 2
         flat_len = (slope_start_m - x0) / 2
         out = [Box(FLOOR_GEOM, (x0 + flat_len, 0.0, -depth), (flat_len, y_half, depth))]
         L = (x1 - slope_start_m) / math.cos(th) / 2

@@ -124,3 +124,24 @@ def test_open_loop_switch(kin):
     core.last_tick = s.tick
     cmd = core.step(s)
     assert np.allclose(cmd, core.stand_ref.joints)  # the pattern, unmodified
+
+
+def test_pattern_generated_while_ticking_is_sound(kin, tmp_path, monkeypatch):
+    """A pattern generated in the daemon's pattern thread while the tick thread
+    runs the stabilizer is the same as one generated alone (a shared Pinocchio
+    model once corrupted it: the walk's last step broke the LIPM equation by 0.5 m)."""
+    from controller.pattern import builtin
+    from controller.pattern_io import lipm_error
+
+    monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path))  # force generation
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "standing")
+    core.request_start("walk", None, None, {"steps": 3})
+    closed_loop(core, emu, 30.0, until=lambda c: c.state == "walking")
+    assert core.state == "walking", core.events[-3:]
+    alone = builtin("walk", kin, steps=3)
+    assert lipm_error(core.pattern) < 0.05
+    np.testing.assert_allclose(core.pattern.joints, alone.joints, atol=1e-6)
+    np.testing.assert_allclose(core.pattern.com, alone.com, atol=1e-9)
