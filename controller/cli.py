@@ -830,6 +830,10 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 VALUE_OPTIONS = {"--poles", "--push", "--terrain", "--k"}
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
@@ -837,6 +841,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     setup_logging(-1 if getattr(args, "quiet", False) else getattr(args, "verbose", 0))
+    # SIGTERM as Ctrl-C, so that every command stops the processes it started
+    # (services replace this with their own stop event)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)
     except ConfigError as e:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -366,7 +367,12 @@ def ankle_limit(direction: str) -> float:
     return MASS * omega(Z_C) * d
 
 
+_interrupted = threading.Event()
+
+
 def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, workdir: Path) -> bool:
+    if _interrupted.is_set():
+        raise RuntimeError("interrupted")
     dx, dy = PUSH_DIRS[direction]
     f = impulse / PUSH_DURATION
     if walking:
@@ -430,7 +436,9 @@ def push_sweep(
         d, w, s = job
         return job, bisect_impulse(d, w, s, seed, out, hi=hi, tol=tol)
 
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as ex:
+    ex = ThreadPoolExecutor(max_workers=max(1, workers))
+    _interrupted.clear()
+    try:
         for job, r in ex.map(one, jobs):
             d, w, s = job
             key = f"{'walking' if w else 'standing'}/{d}/{'on' if s else 'off'}"
@@ -438,6 +446,12 @@ def push_sweep(
             done += 1
             if progress:
                 progress("push-sweep", done / len(jobs))
+    except BaseException:
+        # interrupted: drop the trials not started; running ones end after their trial
+        _interrupted.set()
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
     table = []
     for w in ("standing", "walking"):
         for d in directions:

@@ -129,3 +129,16 @@ def test_force_difference_and_realisations():
     for _ in range(400):
         z = force_difference_step(z, 0.0, 421.0, 0.0, 421.0, p, DT, double_support=False)
     assert abs(z) < 1e-5
+
+
+def test_foot_on_ground_uses_its_own_time_constant():
+    """A foot in the air returns to neutral with T; on the ground with t_contact."""
+    from controller.foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step
+
+    p = FootTorqueParams(d_r=(150.0, 150.0), t_r=(0.5, 0.5), d_l=(150.0, 150.0), t_l=(0.5, 0.5), t_contact=5.0)
+    st = FootTorqueState(r=(0.1, -0.1), l=(0.1, -0.1))
+    z = np.zeros(3)
+    for _ in range(200):  # 1 s, zero torque error
+        st = foot_torque_step(st, z, z, z, z, p, 0.005, contact=(True, False))
+    np.testing.assert_allclose(st.r, (0.1 * np.exp(-1 / 5.0), -0.1 * np.exp(-1 / 5.0)), rtol=1e-9)
+    np.testing.assert_allclose(st.l, (0.1 * np.exp(-1 / 0.5), -0.1 * np.exp(-1 / 0.5)), rtol=1e-9)

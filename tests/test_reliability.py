@@ -1,5 +1,6 @@
 """Faults, bad input and long runs (issue 10): each fault injected, each outcome asserted."""
 
+import os
 import signal
 import time
 
@@ -214,3 +215,47 @@ def test_soak_short():
     assert d["falls"] == 0
     assert all(abs(v) < 20 for v in d["memory"].values())
     assert len(d["actions"]) >= 2
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(d))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+@pytest.mark.parametrize("command", [["run", "--scenario", "walk"], ["experiment", "walk", "--short", "--out", "{tmp}"]])
+def test_sigterm_stops_the_processes_a_command_started(command, tmp_path):
+    """`liptrack run` / `experiment` killed with SIGTERM stop their emulator,
+    controller and recorder: nothing is left running."""
+    p = spawn(["controller.cli", *[c.replace("{tmp}", str(tmp_path)) for c in command]])
+    kids: list[int] = []
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end and len(kids) < 2:
+        kids = _children(p.pid)
+        time.sleep(0.2)
+    assert len(kids) >= 2, "the command did not start its processes"
+    time.sleep(2.0)
+    stop(p, signal.SIGTERM, timeout=20.0)
+    assert p.returncode is not None
+    t_end = time.monotonic() + 10
+    alive = kids
+    while alive and time.monotonic() < t_end:
+        alive = [k for k in alive if os.path.exists(f"/proc/{k}") and _state(k) != "Z"]
+        time.sleep(0.2)
+    assert not alive, f"left running: {alive}"
+
+
+def _state(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
