@@ -231,7 +231,9 @@ def _children(pid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
-@pytest.mark.parametrize("command", [["run", "--scenario", "walk"], ["experiment", "walk", "--short", "--out", "{tmp}"]])
+@pytest.mark.parametrize(
+    "command", [["run", "--scenario", "walk"], ["experiment", "walk", "--short", "--out", "{tmp}"]]
+)
 def test_sigterm_stops_the_processes_a_command_started(command, tmp_path):
     """`liptrack run` / `experiment` killed with SIGTERM stop their emulator,
     controller and recorder: nothing is left running."""
