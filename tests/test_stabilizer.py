@@ -145,3 +145,34 @@ def test_pattern_generated_while_ticking_is_sound(kin, tmp_path, monkeypatch):
     assert lipm_error(core.pattern) < 0.05
     np.testing.assert_allclose(core.pattern.joints, alone.joints, atol=1e-6)
     np.testing.assert_allclose(core.pattern.com, alone.com, atol=1e-9)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("terrain", ["slope:3", "rough:0.01:2"])
+def test_flat_pattern_on_slope_and_pavement(kin, terrain):
+    """Section V-C: the flat-ground pavement pattern on a 3 degree slope and on
+    1 cm pavement, without knowledge of the ground: no fall, and on the slope
+    the ankle pitch control shows the slope (Fig. 18b: toes up, about 3 deg)."""
+    from dataclasses import replace
+
+    cfg = Config()
+    cfg = replace(cfg, sim=replace(cfg.sim, terrain=terrain))
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "standing")
+    core.request_start("pavement", None, None, {"steps": 9})
+    closed_loop(core, emu, 30.0, until=lambda c: c.state == "walking")
+    pitch = []
+    for _ in range(int(core.pattern.duration / 0.005) + 200):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        L = core.stab.log
+        if L["support"] in ("right", "left"):
+            pitch.append(L["foot_r" if L["support"] == "right" else "foot_l"][1])
+        assert core.state != "fallen", core.reason
+    tr = emu.truth()
+    assert core.state == "standing" and tr.base_pos[0] > 1.5 and tr.base_pos[2] > 0.8
+    if terrain.startswith("slope"):
+        assert np.degrees(np.percentile(pitch, 5)) < -2.0  # foot fitted to the slope (toes up)
