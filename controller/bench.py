@@ -49,7 +49,10 @@ def controller_compute(seconds: float = 10.0) -> dict[str, Any]:
     emu = Emulator(cfg.sim)
     rec = []
     walk_tick = None
-    for _ in range(int(max(seconds, 6.0) / 0.005)):
+    n_walk = int(seconds / 0.005)
+    # until it has walked for ``seconds``: the walk starts once its pattern is
+    # loaded or generated in the background, which takes a while on a busy machine
+    for _ in range(int((seconds + 120.0) / 0.005)):
         s = emu.sensors()
         core.last_tick = s.tick
         emu.set_command(core.step(s))
@@ -57,6 +60,10 @@ def controller_compute(seconds: float = 10.0) -> dict[str, Any]:
         rec.append(s)
         if walk_tick is None and core.state == "walking":
             walk_tick = s.tick
+        if walk_tick is not None and s.tick - walk_tick >= n_walk:
+            break
+    if walk_tick is None:
+        raise RuntimeError(f"controller compute: the walk did not start (state {core.state}: {core.reason})")
     # replay the same inputs; the same pattern starts at the same tick (the
     # daemon loads patterns in the background, so its start time varies)
     core2 = Core(replace(cfg, controller=replace(cfg.controller, autostart="")), core.kin)

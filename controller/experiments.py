@@ -66,24 +66,37 @@ def _world(m: wire.Telemetry, p: list[float] | None) -> tuple[float, float] | No
 
 
 # ----------------------------------------------------------------- step-response
-def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float, gain: float = 1.0) -> np.ndarray:
-    """States [x, x', p] after a p_aux step, for eqs. (22)-(24); ``gain`` scales the
-    realised ZMP (p = gain / (1 + s T_p) p^d*; the paper's model has gain 1)."""
+def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float) -> np.ndarray:
+    """States [x, x', p] (m, m/s, m) for n ticks after a p_aux step: eqs. (22)-(23)
+    closed by eq. (24) with gains k_p (1) and k_d (s)."""
     A, B = step_response_matrices(zc, tp, kp, kd)
-    Bu = B * gain
-    Acl = A.copy()
-    Acl[2, :] = A[2, :] + (gain - 1.0) * (A[2, :] + np.array([0.0, 0.0, 1.0 / tp]))
-    Ad, Bd = discretize(Acl, Bu, DT)
+    Ad, Bd = discretize(A, B, DT)
     return simulate(Ad, Bd, np.zeros(3), np.full(n, paux))[1:]
+
+
+# fit bounds: T_p (s), realised k_d (s), z_c (m)
+TP_BOUNDS = (0.003, 0.6)
+KD_BOUNDS = (-8.0, 2.0)
+ZC_BOUNDS = (0.4, 1.5)
 
 
 def fit_step_response(
     t: np.ndarray, x: np.ndarray, p: np.ndarray, kp: float, kd: float, paux: float
 ) -> dict[str, float]:
-    """Fit the model of eqs. (22)-(23) (closed by eq. 24) to a measured step
-    response (CoM x and ZMP p relative to their values before the step):
-    T_p with z_c = 0.87 m (the paper's), T_p with a realisation gain, and
-    T_p with z_c free (the check of z_c)."""
+    """Fit eqs. (22)-(23), closed by eq. (24), to a measured step response (CoM x
+    and ZMP p relative to their values before the step, m; ``t`` in s):
+
+    1. the paper's model as it stands: T_p, with z_c = 0.87 m and the
+       commanded k_p, k_d (``T_p_s``);
+    2. T_p with the realised velocity gain free (``T_p_damped_s``,
+       ``k_d_realised_s``). The foot torque damping of eqs. (14)-(17) lets the
+       ankles yield at a rate proportional to the torque error, so while the
+       body leans the realised ZMP carries an extra term proportional to the
+       CoM velocity (about D / (m g z_c) per unit of velocity, D the feet's
+       summed damping): an effective k_d. ``extra_velocity_gain_s`` = k_d -
+       k_d_realised is that term;
+    3. as 2. with z_c free as well (the check of z_c, ``z_c_fit_m``).
+    """
     from scipy.optimize import least_squares
 
     n = len(t)
@@ -101,16 +114,21 @@ def fit_step_response(
         assert best is not None
         return best.x, fun(best.x)
 
-    starts = [[0.02], [0.05], [0.1], [0.2]]
-    v1, m1 = fit(lambda v: _model_response(v[0], Z_C, n, kp, kd, paux), starts, [0.003], [0.6])
-    v2, m2 = fit(
-        lambda v: _model_response(v[0], Z_C, n, kp, kd, paux, v[1]),
-        [[s[0], 0.7] for s in starts],
-        [0.003, 0.1],
-        [0.6, 1.5],
+    starts = [0.02, 0.05, 0.1, 0.2]
+    v1, m1 = fit(
+        lambda v: _model_response(v[0], Z_C, n, kp, kd, paux), [[s] for s in starts], [TP_BOUNDS[0]], [TP_BOUNDS[1]]
     )
-    v3, _m3 = fit(
-        lambda v: _model_response(v[0], v[1], n, kp, kd, paux, v2[1]), [[v2[0], Z_C]], [0.003, 0.4], [0.6, 1.5]
+    v2, m2 = fit(
+        lambda v: _model_response(v[0], Z_C, n, kp, v[1], paux),
+        [[s, k] for s in starts for k in (kd, kd - 1.0)],
+        [TP_BOUNDS[0], KD_BOUNDS[0]],
+        [TP_BOUNDS[1], KD_BOUNDS[1]],
+    )
+    v3, m3 = fit(
+        lambda v: _model_response(v[0], v[2], n, kp, v[1], paux),
+        [[v2[0], v2[1], Z_C]],
+        [TP_BOUNDS[0], KD_BOUNDS[0], ZC_BOUNDS[0]],
+        [TP_BOUNDS[1], KD_BOUNDS[1], ZC_BOUNDS[1]],
     )
 
     def rms(a: np.ndarray) -> float:
@@ -120,24 +138,72 @@ def fit_step_response(
         "T_p_s": float(v1[0]),
         "fit_rms_com_m": rms(m1[:, 0] - x),
         "fit_rms_zmp_m": rms(m1[:, 2] - p),
-        "T_p_with_gain_s": float(v2[0]),
-        "zmp_gain": float(v2[1]),
-        "fit_rms_com_with_gain_m": rms(m2[:, 0] - x),
-        "fit_rms_zmp_with_gain_m": rms(m2[:, 2] - p),
-        "z_c_fit_m": float(v3[1]),
+        "T_p_damped_s": float(v2[0]),
+        "k_d_realised_s": float(v2[1]),
+        "extra_velocity_gain_s": float(kd - v2[1]),
+        "fit_rms_com_damped_m": rms(m2[:, 0] - x),
+        "fit_rms_zmp_damped_m": rms(m2[:, 2] - p),
+        "z_c_fit_m": float(v3[2]),
+        "T_p_z_c_fit_s": float(v3[0]),
+        "fit_rms_com_z_c_m": rms(m3[:, 0] - x),
         "steady_com_m": float(np.mean(x[-100:])),
         "model_steady_com_m": paux / (-kp - 1),
     }
+
+
+def _at_bound(v: float, bounds: tuple[float, float]) -> bool:
+    span = bounds[1] - bounds[0]
+    return not bounds[0] + 1e-3 * span < v < bounds[1] - 1e-3 * span
+
+
+def step_time(ts: np.ndarray, params_version: np.ndarray, t_nominal: float) -> float:
+    """When the p_aux step took effect: the first telemetry sample at or after
+    ``t_nominal - 0.5`` s whose parameter version is newer than before it.
+
+    The parameter request travels over the bus, so the controller applies it a
+    few ticks after the nominal time (about 60 ms in lockstep); fitting from
+    the nominal time would add that to the identified delay. Falls back to
+    ``t_nominal`` when no new version is seen. ``ts`` in s.
+    """
+    win = np.flatnonzero(ts >= t_nominal - 0.5)
+    if len(win) == 0:
+        return t_nominal
+    v0 = params_version[win[0]]
+    newer = win[params_version[win] > v0]
+    return float(ts[newer[0]]) if len(newer) else t_nominal
+
+
+def analyse_step_axis(
+    tele: list[wire.Telemetry], t0_tick: int, i: int, t_step: float, kp: float, kd: float, paux: float
+) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Fit one axis (0 sagittal, 1 lateral) of a recorded step response:
+    telemetry of the run, the pattern's first tick, the nominal step time (s
+    after it). Returns the fit's figures and the series to plot (t s, CoM m,
+    CoM speed m/s, ZMP m, relative to before the step)."""
+    tele = [m for m in tele if m.zmp_meas is not None]
+    ts = np.array([(m.tick - t0_tick) * DT for m in tele])
+    x = np.array([m.com[i] for m in tele])
+    v = np.array([m.com_vel[i] for m in tele])
+    p = np.array([m.zmp_meas[i] for m in tele])  # type: ignore[index]
+    t_applied = step_time(ts, np.array([m.params_version for m in tele]), t_step)
+    before = (ts > t_applied - 0.5) & (ts < t_applied)
+    after = ts >= t_applied
+    if before.sum() < 10 or after.sum() < 200:
+        raise RuntimeError("step response: too little data around the step")
+    x0, p0 = x[before].mean(), p[before].mean()
+    tt = ts[after] - t_applied
+    fit = fit_step_response(tt, x[after] - x0, p[after] - p0, kp, kd, paux)
+    fit["step_applied_after_s"] = t_applied - t_step
+    fit["at_bounds"] = bool(_at_bound(fit["T_p_damped_s"], TP_BOUNDS) or _at_bound(fit["k_d_realised_s"], KD_BOUNDS))
+    return fit, {"t": tt, "x": x[after] - x0, "v": v[after], "p": p[after] - p0}
 
 
 def step_response(out: Path, seed: int = 0, progress: Progress | None = None) -> dict[str, Any]:
     """Section IV-B, Fig. 9: stand with eq. (24), k_p = -2.67, k_d = -0.34, a 2 cm p_aux."""
     kp, kd, paux, t_step, t_after = -2.67, -0.34, 0.02, 2.0, 4.0
     figs: dict[str, Any] = {"k_p": kp, "k_d": kd, "p_aux_m": paux}
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
-    for col, (axis, key) in enumerate((("sagittal", "p_aux_x"), ("lateral", "p_aux_y"))):
-        i = 0 if axis == "sagittal" else 1
+    series = {}
+    for axis, key in (("sagittal", "p_aux_x"), ("lateral", "p_aux_y")):
         res = _run(
             RunOptions(
                 scenario="stand",
@@ -150,55 +216,54 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
             f"step-response-{axis}",
             progress,
         )
-        tele = [m for m in res.data["tele"] if m.zmp_meas is not None]
-        t0 = res.data["t0_tick"]
-        ts = np.array([(m.tick - t0) * DT for m in tele])
-        x = np.array([m.com[i] for m in tele])
-        v = np.array([m.com_vel[i] for m in tele])
-        p = np.array([m.zmp_meas[i] for m in tele])
-        before = (ts > t_step - 0.5) & (ts < t_step)
-        after = ts >= t_step
-        x0, p0 = x[before].mean(), p[before].mean()
-        tt = ts[after] - t_step
-        fit = fit_step_response(tt, x[after] - x0, p[after] - p0, kp, kd, paux)
-        m = _model_response(fit["T_p_with_gain_s"], Z_C, len(tt), kp, kd, paux, fit["zmp_gain"])
-        m0 = _model_response(fit["T_p_s"], Z_C, len(tt), kp, kd, paux)
-        figs[axis] = fit
+        i = 0 if axis == "sagittal" else 1
+        figs[axis], series[axis] = analyse_step_axis(res.data["tele"], res.data["t0_tick"], i, t_step, kp, kd, paux)
+    plot_step_response(figs, series, out / "step-response.png")
+    degenerate = [a for a in ("sagittal", "lateral") if figs[a]["at_bounds"]]
+    figs["fit_at_bounds"] = degenerate
+    # a fit stuck on a bound identifies nothing: keep the paper's value then
+    tps = [figs[a]["T_p_damped_s"] for a in ("sagittal", "lateral")]
+    figs["suggested_T_p_s"] = 0.05 if degenerate else float(np.mean(tps))
+    figs["plot"] = "step-response.png"
+    return figs
+
+
+def plot_step_response(figs: dict[str, Any], series: dict[str, dict[str, np.ndarray]], path: Path) -> None:
+    """Fig. 9 layout: CoM and ZMP (upper), CoM speed (lower), experiment
+    (bold) against the models (thin), sagittal and lateral."""
+    plt = _plt()
+    kp, kd, paux = figs["k_p"], figs["k_d"], figs["p_aux_m"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for col, axis in enumerate(("sagittal", "lateral")):
+        f, s = figs[axis], series[axis]
+        tt = s["t"]
+        m = _model_response(f["T_p_damped_s"], Z_C, len(tt), kp, f["k_d_realised_s"], paux)
+        m0 = _model_response(f["T_p_s"], Z_C, len(tt), kp, kd, paux)
         ax = axes[0, col]
-        ax.plot(tt, (x[after] - x0) * 100, "k", lw=2, label="CoM (experiment)")
-        ax.plot(tt, (p[after] - p0) * 100, "r", lw=1.5, label="ZMP (experiment)")
+        ax.plot(tt, s["x"] * 100, "k", lw=2, label="CoM (experiment)")
+        ax.plot(tt, s["p"] * 100, "r", lw=1.5, label="ZMP (experiment)")
         ax.plot(
             tt,
             m[:, 0] * 100,
             "k",
             lw=0.8,
-            label=f"CoM model (T_p={fit['T_p_with_gain_s'] * 1000:.0f} ms, gain {fit['zmp_gain']:.2f})",
+            label=f"CoM model (T_p={f['T_p_damped_s'] * 1000:.0f} ms, realised k_d={f['k_d_realised_s']:.2f} s)",
         )
         ax.plot(tt, m[:, 2] * 100, "r--", lw=0.8, label="ZMP model")
-        ax.plot(tt, m0[:, 0] * 100, color="0.6", lw=0.8, label=f"CoM model, gain 1 (T_p={fit['T_p_s'] * 1000:.0f} ms)")
+        label0 = f"CoM model, commanded k_d (T_p={f['T_p_s'] * 1000:.0f} ms)"
+        ax.plot(tt, m0[:, 0] * 100, color="0.6", lw=0.8, label=label0)
         ax.set_title(f"{axis}: step response, k_p={kp}, k_d={kd}, p_aux=2 cm")
         ax.set_ylabel("cm")
         ax.legend(fontsize=7)
         ax = axes[1, col]
-        ax.plot(tt, v[after] * 100, "k", lw=2, label="CoM speed (experiment)")
+        ax.plot(tt, s["v"] * 100, "k", lw=2, label="CoM speed (experiment)")
         ax.plot(tt, m[:, 1] * 100, "k", lw=0.8, label="model")
         ax.set_xlabel("time after the step [s]")
         ax.set_ylabel("cm/s")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "step-response.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    tps = [figs[a]["T_p_with_gain_s"] for a in ("sagittal", "lateral")]
-    degenerate = [
-        a
-        for a in ("sagittal", "lateral")
-        if not 0.004 < figs[a]["T_p_with_gain_s"] < 0.59 or not 0.11 < figs[a]["zmp_gain"] < 1.49
-    ]
-    figs["fit_at_bounds"] = degenerate
-    # a fit stuck on a bound identifies nothing: keep the paper's value then
-    figs["suggested_T_p_s"] = 0.05 if degenerate else float(np.mean(tps))
-    figs["plot"] = "step-response.png"
-    return figs
 
 
 # -------------------------------------------------------------------- walking
@@ -530,11 +595,15 @@ def summary_markdown(figs: dict[str, Any]) -> str:
         L += [
             "## Step response (Section IV-B, Fig. 9)",
             "",
-            f"Identified ZMP delay T_p (with a ZMP realisation gain): sagittal "
-            f"{sr['sagittal']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['sagittal']['zmp_gain']:.2f}), lateral "
-            f"{sr['lateral']['T_p_with_gain_s'] * 1000:.0f} ms (gain {sr['lateral']['zmp_gain']:.2f}); paper: 50 ms. "
-            f"Fit rms CoM {sr['sagittal']['fit_rms_com_with_gain_m'] * 1000:.1f} / "
-            f"{sr['lateral']['fit_rms_com_with_gain_m'] * 1000:.1f} mm; z_c fitted "
+            f"Identified ZMP delay T_p (eqs. 22-24, with the realised velocity gain k_d fitted): sagittal "
+            f"{sr['sagittal']['T_p_damped_s'] * 1000:.0f} ms (k_d {sr['sagittal']['k_d_realised_s']:.2f} s), lateral "
+            f"{sr['lateral']['T_p_damped_s'] * 1000:.0f} ms (k_d {sr['lateral']['k_d_realised_s']:.2f} s), "
+            f"commanded k_d {sr['k_d']} s; paper: 50 ms. "
+            f"Fit rms CoM {sr['sagittal']['fit_rms_com_damped_m'] * 1000:.1f} / "
+            f"{sr['lateral']['fit_rms_com_damped_m'] * 1000:.1f} mm (the paper's model with the commanded k_d: "
+            f"T_p {sr['sagittal']['T_p_s'] * 1000:.0f} / {sr['lateral']['T_p_s'] * 1000:.0f} ms, rms "
+            f"{sr['sagittal']['fit_rms_com_m'] * 1000:.1f} / {sr['lateral']['fit_rms_com_m'] * 1000:.1f} mm); "
+            "z_c fitted "
             f"{sr['sagittal']['z_c_fit_m']:.2f} / {sr['lateral']['z_c_fit_m']:.2f} m. "
             f"Suggested T_p: {sr['suggested_T_p_s']:.3f} s.",
             "",

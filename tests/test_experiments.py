@@ -8,18 +8,31 @@ import sys
 import numpy as np
 import pytest
 
-from controller.experiments import _model_response, ankle_limit, fit_step_response, summary_markdown
+from controller.experiments import _model_response, ankle_limit, fit_step_response, step_time, summary_markdown
 
 
-def test_fit_recovers_known_delay_and_gain():
-    for tp, gain in ((0.05, 1.0), (0.12, 0.6)):
-        syn = _model_response(tp, 0.87, 800, -2.67, -0.34, 0.02, gain)
+def test_fit_recovers_known_delay_and_damping():
+    # synthetic responses of eqs. (22)-(24): with the commanded k_d, and with
+    # extra realised velocity feedback (k_d -1.2 s instead of -0.34 s)
+    for tp, kd_real in ((0.05, -0.34), (0.12, -1.2)):
+        syn = _model_response(tp, 0.87, 800, -2.67, kd_real, 0.02)
         f = fit_step_response(np.arange(800) * 0.005, syn[:, 0], syn[:, 2], -2.67, -0.34, 0.02)
-        assert f["T_p_with_gain_s"] == pytest.approx(tp, rel=1e-3)
-        assert f["zmp_gain"] == pytest.approx(gain, rel=1e-3)
-        assert f["fit_rms_com_with_gain_m"] < 1e-6
-        if gain == 1.0:
-            assert f["T_p_s"] == pytest.approx(tp, rel=1e-3) and f["z_c_fit_m"] == pytest.approx(0.87, rel=1e-3)
+        assert f["T_p_damped_s"] == pytest.approx(tp, rel=1e-3)
+        assert f["k_d_realised_s"] == pytest.approx(kd_real, rel=1e-3)
+        assert f["extra_velocity_gain_s"] == pytest.approx(-0.34 - kd_real, abs=1e-3)
+        assert f["fit_rms_com_damped_m"] < 1e-6
+        assert f["z_c_fit_m"] == pytest.approx(0.87, rel=1e-3)
+        if kd_real == -0.34:
+            assert f["T_p_s"] == pytest.approx(tp, rel=1e-3)
+        else:  # the paper's model with the commanded k_d cannot fit it
+            assert f["fit_rms_com_m"] > 1e-4
+
+
+def test_step_time_is_when_the_parameters_changed():
+    ts = np.arange(1000) * 0.005
+    version = np.where(ts >= 2.06, 2, 1)
+    assert step_time(ts, version, 2.0) == pytest.approx(2.06)
+    assert step_time(ts, np.ones(1000, int), 2.0) == 2.0  # never applied: nominal
 
 
 def test_ankle_strategy_limit_matches_field_figure():
@@ -46,8 +59,12 @@ def test_summary_markdown_lists_every_experiment():
             ],
         }
     }
+    syn = _model_response(0.1, 0.87, 800, -2.67, -1.0, 0.02)
+    fit = fit_step_response(np.arange(800) * 0.005, syn[:, 0], syn[:, 2], -2.67, -0.34, 0.02)
+    figs["step-response"] = {"k_d": -0.34, "sagittal": fit, "lateral": fit, "suggested_T_p_s": 0.1}
     md = summary_markdown(figs)
     assert "| standing | forward | 20.0 | 10.0 | 16.0 | 1.25 |" in md and "push-sweep.png" in md
+    assert "sagittal 100 ms (k_d -1.00 s)" in md and "Suggested T_p: 0.100 s" in md
 
 
 @pytest.mark.integration

@@ -142,9 +142,13 @@ def test_fuzz_bus_messages_dropped_counted_never_used(fuzz_system, bad_sensors, 
     p_c = s.declare_publisher(net.keys.command)
     before = tele.snapshot()[-1].bad_messages
     st0 = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status.bad_messages
-    for a, b in zip(bad_sensors, bad_cmds):
+    for n, (a, b) in enumerate(zip(bad_sensors, bad_cmds)):
         p_s.put(a)
         p_c.put(b)
+        if n % 5 == 4:
+            # spread over ~0.2 s: the services keep only the newest message of a
+            # topic, so a burst between two of their ticks would be seen only once
+            time.sleep(0.002)
     for q in bad_queries:
         if not q.strip():
             continue  # an empty query is a valid "status" / "get"
