@@ -36,11 +36,12 @@ class Gains:
     foot_t_r_pitch: float = 0.5
     foot_t_l_roll: float = 0.5
     foot_t_l_pitch: float = 0.5
-    foot_t_contact: float = 5.0
-    """Time constant T of eq. (14) for a foot on the ground, s. The paper's T
-    brings a foot in the air back to neutral; on the ground a short T leaks the
-    torque control (the realised ZMP falls short of p^d*: half of it at 0.5 s),
-    so a foot in contact uses this longer one (liptrack's addition)."""
+    foot_t_standing: float = 5.0
+    """Time constant T of eq. (14) for a foot on the ground while the pattern
+    stands still, s (liptrack's addition). Standing, a short T leaks the torque
+    control (the realised ZMP falls short of p^d*: half of it at 0.5 s, Fig. 9);
+    walking, the feet's T above is kept, as a long one lets the damping outputs
+    drift over the steps (with 5 s, 5 of 30 seeded 10-step walks fell)."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3

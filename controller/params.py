@@ -45,7 +45,9 @@ SPECS: dict[str, Spec] = {
     "foot_t_r_pitch": Spec("float", 0.01, 100.0, "s", "right foot time constant T, pitch (eq. 14)"),
     "foot_t_l_roll": Spec("float", 0.01, 100.0, "s", "left foot time constant T, roll (eq. 14)"),
     "foot_t_l_pitch": Spec("float", 0.01, 100.0, "s", "left foot time constant T, pitch (eq. 14)"),
-    "foot_t_contact": Spec("float", 0.05, 1000.0, "s", "time constant T of a foot on the ground (eq. 14)"),
+    "foot_t_standing": Spec(
+        "float", 0.05, 1000.0, "s", "time constant T of a foot on the ground while the pattern stands still (eq. 14)"
+    ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
     "stabilizer": Spec("bool", doc="stabilizer on (false: the pattern is played open loop)"),

@@ -176,3 +176,32 @@ def test_flat_pattern_on_slope_and_pavement(kin, terrain):
     assert core.state == "standing" and tr.base_pos[0] > 1.5 and tr.base_pos[2] > 0.8
     if terrain.startswith("slope"):
         assert np.degrees(np.percentile(pitch, 5)) < -2.0  # foot fitted to the slope (toes up)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("seed,start_tick", [(2, 799), (6, 799), (7, 813)])
+def test_ten_step_walk_over_seeds(kin, seed, start_tick):
+    """Issue 5: the 10-step walk (0.265 m, 1.1 s) on flat ground with the default
+    sensor noise, no fall, over several seeds and start times (the noise each
+    step sees). These are runs that fell when a support foot kept the long
+    standing T of eq. (14) while walking (its damping outputs drifted)."""
+    from dataclasses import replace
+
+    from controller.pattern_io import builtin_cached
+
+    pat = builtin_cached("walk", kin)
+    cfg = Config()
+    cfg = replace(cfg, sim=replace(cfg.sim, seed=seed))
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    for _ in range(start_tick + int(pat.duration / 0.005) + 200):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        if s.tick == start_tick:
+            core.queued, core.queued_name = ("file", pat), "walk"
+        emu.set_command(core.step(s))
+        emu.step()
+        assert core.state != "fallen", (seed, s.tick, core.reason)
+    tr = emu.truth()
+    assert core.state == "standing" and tr.base_pos[0] > 2.2 and tr.base_pos[2] > 0.8
+    assert [e for e in core.events if e[0] == "pattern_start"]
