@@ -5,6 +5,7 @@ minute, memory growth of each process, and messages lost at a subscriber.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from typing import Any
@@ -30,7 +31,7 @@ def _rss_kb(pid: int) -> int | None:
 
 
 def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str, Any]:
-    robot = f"soak{int(time.time()) % 100000}"
+    robot = f"soak{os.getpid()}x{int(time.time()) % 100000}"  # unique: several soaks may run at once
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     keys = wire.Keys(robot)
     common = ["--robot", robot, "--endpoint", endpoint, "-q"]
