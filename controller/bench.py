@@ -163,25 +163,24 @@ def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashbo
 
     with open_session(NetworkConfig(robot=robot, endpoint=endpoint)) as s:
 
-        def on_sens(sample: Any) -> None:
-            now = time.perf_counter()
-            try:
-                tick = wire.decode(sample.payload.to_bytes(), wire.Sensors).tick
-            except wire.WireError:
-                return
-            with lock:
-                sens_t.setdefault(tick, now)
+        def stamp(times: dict[int, float], msg_type: Any) -> Any:
+            """A callback noting when each tick's first message of ``msg_type`` arrived."""
 
-        def on_cmd(sample: Any) -> None:
-            now = time.perf_counter()
-            try:
-                tick = wire.decode(sample.payload.to_bytes(), wire.Command).tick
-            except wire.WireError:
-                return
-            with lock:
-                cmd_t.setdefault(tick, now)
+            def on_sample(sample: Any) -> None:
+                now = time.perf_counter()
+                try:
+                    tick = wire.decode(sample.payload.to_bytes(), msg_type).tick
+                except wire.WireError:
+                    return
+                with lock:
+                    times.setdefault(tick, now)
 
-        subs = [s.declare_subscriber(keys.sensors, on_sens), s.declare_subscriber(keys.command, on_cmd)]
+            return on_sample
+
+        subs = [
+            s.declare_subscriber(keys.sensors, stamp(sens_t, wire.Sensors)),
+            s.declare_subscriber(keys.command, stamp(cmd_t, wire.Command)),
+        ]
         try:
             if with_recorder:
                 from .recorder_proc import spawn_recorder

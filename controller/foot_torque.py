@@ -36,8 +36,9 @@ class FootTorqueParams:
     t_l: tuple[float, float] = (0.1, 0.1)
     limit_rad: float = 0.25
     """Safety clamp on each foot tilt modification, rad."""
-    t_contact: float | None = None
-    """T for a foot on the ground, s (None: the same T in the air and on the ground)."""
+    t_standing: float | None = None
+    """T for a foot standing on the ground while the pattern stands still, s
+    (None: always the feet's own T)."""
 
 
 @dataclass(frozen=True)
@@ -56,12 +57,12 @@ def foot_torque_step(
     tau_meas_l: np.ndarray,
     params: FootTorqueParams,
     dt: float,
-    contact: tuple[bool, bool] = (False, False),
+    standing: tuple[bool, bool] = (False, False),
 ) -> FootTorqueState:
     """Eqs. (16)-(17) for both feet over ``dt`` s.
 
-    ``contact``: (right, left) on the ground; such a foot uses
-    ``params.t_contact`` as its T when that is set.
+    ``standing``: (right, left) standing on the ground while the pattern stands
+    still; such a foot uses ``params.t_standing`` as its T when that is set.
 
     ``tau_*``: reaction torques (x, y[, z]) in each foot's frame, N m. For a
     foot in the air pass the reference equal to the measurement (zero error)
@@ -69,10 +70,10 @@ def foot_torque_step(
     """
     lim = params.limit_rad
     out = []
-    tc = params.t_contact
+    tc = params.t_standing
     for st, tr, tm, D, T in (
-        (state.r, tau_ref_r, tau_meas_r, params.d_r, (tc, tc) if tc and contact[0] else params.t_r),
-        (state.l, tau_ref_l, tau_meas_l, params.d_l, (tc, tc) if tc and contact[1] else params.t_l),
+        (state.r, tau_ref_r, tau_meas_r, params.d_r, (tc, tc) if tc and standing[0] else params.t_r),
+        (state.l, tau_ref_l, tau_meas_l, params.d_l, (tc, tc) if tc and standing[1] else params.t_l),
     ):
         # floor-torque convention of the paper: negate the reaction torques
         new = damping_step(np.asarray(st), -np.asarray(tr[:2]), -np.asarray(tm[:2]), np.asarray(D), np.asarray(T), dt)

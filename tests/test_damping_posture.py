@@ -132,13 +132,13 @@ def test_force_difference_and_realisations():
 
 
 def test_foot_on_ground_uses_its_own_time_constant():
-    """A foot in the air returns to neutral with T; on the ground with t_contact."""
+    """A foot in the air returns to neutral with T; standing on the ground with t_standing."""
     from controller.foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step
 
-    p = FootTorqueParams(d_r=(150.0, 150.0), t_r=(0.5, 0.5), d_l=(150.0, 150.0), t_l=(0.5, 0.5), t_contact=5.0)
+    p = FootTorqueParams(d_r=(150.0, 150.0), t_r=(0.5, 0.5), d_l=(150.0, 150.0), t_l=(0.5, 0.5), t_standing=5.0)
     st = FootTorqueState(r=(0.1, -0.1), l=(0.1, -0.1))
     z = np.zeros(3)
     for _ in range(200):  # 1 s, zero torque error
-        st = foot_torque_step(st, z, z, z, z, p, 0.005, contact=(True, False))
+        st = foot_torque_step(st, z, z, z, z, p, 0.005, standing=(True, False))
     np.testing.assert_allclose(st.r, (0.1 * np.exp(-1 / 5.0), -0.1 * np.exp(-1 / 5.0)), rtol=1e-9)
     np.testing.assert_allclose(st.l, (0.1 * np.exp(-1 / 0.5), -0.1 * np.exp(-1 / 0.5)), rtol=1e-9)
