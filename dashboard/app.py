@@ -512,15 +512,7 @@ class Dashboard:
 
     def switch_robot(self, robot: str) -> None:
         """Show another robot of the network: resubscribe under liptrack/<robot>."""
-        for sub in self.subs:
-            try:
-                sub.undeclare()
-            except Exception:
-                pass
-        try:
-            self.token_alive.undeclare()
-        except Exception:
-            pass
+        self._undeclare()
         self.robot = robot
         self.keys = wire.Keys(robot)
         history = self.live.history.__class__(self.cfg.dashboard.window_s)
@@ -579,16 +571,17 @@ class Dashboard:
             else:
                 next_t = time.perf_counter()
 
-    def close(self) -> None:
-        for s in self.subs:
+    def _undeclare(self) -> None:
+        """Undeclare this robot's subscribers and the liveliness token (a closed
+        session may refuse: ignored)."""
+        for h in (*self.subs, self.token_alive):
             try:
-                s.undeclare()
+                h.undeclare()
             except Exception:
                 pass
-        try:
-            self.token_alive.undeclare()
-        except Exception:
-            pass
+
+    def close(self) -> None:
+        self._undeclare()
         self.server.stop()
 
 
