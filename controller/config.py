@@ -195,11 +195,21 @@ class ControllerConfig:
 class RecorderConfig:
     folder: str = "sessions"
     """Where session files go (relative to the working directory)."""
-    chunk_size: int = 65536
+    chunk_size: int = 4 << 20
+    """Largest chunk, uncompressed bytes. The MCAP writer keeps one index entry
+    (about 1 kB) per chunk in memory until the file is finished, so small chunks
+    make a long session's memory grow: 64 kB chunks at 1.25 MB/s grew the
+    recorder by about 80 MB an hour. Chunks are closed by ``flush_s`` first."""
     flush_s: float = 1.0
+    """A chunk is closed at least this often, s: what a crash can lose."""
     compression: Literal["zstd", "lz4", "none"] = "zstd"
     scene_rate_hz: float = 20.0
     """Rate of the Foxglove 3D messages (frames, markers)."""
+
+    def validate(self) -> None:
+        check(4096 <= self.chunk_size <= 64 << 20, "chunk_size", "must be in [4096, 67108864] bytes")
+        check(0.0 <= self.flush_s <= 60.0, "flush_s", "must be in [0, 60] s")
+        check(0.0 <= self.scene_rate_hz <= 200.0, "scene_rate_hz", "must be in [0, 200] Hz")
 
 
 @dataclass(frozen=True)

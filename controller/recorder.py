@@ -57,6 +57,10 @@ LIVELINESS_SCHEMA = {
 }
 
 
+BACKLOG_WARN = 2000
+"""Messages waiting for the writer (about 2 s of a session) at which the recorder warns."""
+
+
 class RecorderError(RuntimeError):
     pass
 
@@ -279,6 +283,8 @@ def main(
         ]
         token = session.liveliness().declare_token(keys.alive_recorder)
         t_gains = 0.0
+        backlog_max = 0
+        backlog_warned = False
         try:
             while True:
                 try:
@@ -287,6 +293,12 @@ def main(
                     it = None
                 if it is not None:
                     sw.write(it)
+                    depth = q.qsize()  # the writer's backlog: grows only if writing falls behind
+                    if depth > backlog_max:
+                        backlog_max = depth
+                        if depth >= BACKLOG_WARN and not backlog_warned:
+                            backlog_warned = True
+                            log.warning("recorder backlog %d messages: writing falls behind", depth)
                     if it.key.endswith("/ctrl/events"):
                         ev = _event(it.data)
                         if ev is not None and ev.kind == "pattern_start":
@@ -324,12 +336,12 @@ def main(
                             break
             if error is None:
                 sw.metadata("patterns", {"patterns": patterns})
-                sw.metadata("counts", {"counts": sw.counts})
+                sw.metadata("counts", {"counts": sw.counts, "backlog_max": backlog_max})
                 try:
                     sw.finish()
                 except RecorderError as e:
                     error = str(e)
-    log.info("session %s: %d messages", path, sum(sw.counts.values()))
+    log.info("session %s: %d messages, largest backlog %d", path, sum(sw.counts.values()), backlog_max)
     return 1 if error else 0
 
 

@@ -64,6 +64,8 @@ def test_session_contents(recorded):
     assert json.loads(meta["gains_at_start"]["params"])["k_c"] == 5.0
     assert json.loads(meta["patterns"]["patterns"])[0]["pattern"] == "walk"
     assert att["robot.xml"].startswith(b"<!-- GENERATED")
+    # the writer kept up: its backlog is reported, and a lockstep run's is small
+    assert 0 <= json.loads(meta["counts"]["backlog_max"]) < 2000
     # one sensor, truth and command per tick
     ticks = {k: set() for k in ("sim/sensors", "sim/truth", "ctrl/command")}
     for topic, _enc, _lt, _pt, data in open_messages(path):
@@ -191,3 +193,45 @@ def test_sigkill_leaves_recoverable_file(tmp_path):
         text=True,
     )
     assert cli.returncode == 0 and os.path.exists(tmp_path / "cli.mcap")
+
+
+def test_writer_memory_stays_bounded_over_a_long_session(tmp_path, monkeypatch):
+    """The MCAP writer keeps an index entry per chunk until the file is finished.
+    With the configured chunking, a session's index must stay small: simulate
+    60 s of a realtime session (200 Hz sensors, truth, telemetry of realistic
+    size) and extrapolate the writer's growth to an hour (issue 10's soak)."""
+    import tracemalloc
+
+    from controller import recorder as rec_mod
+    from controller.config import Config
+    from controller.configload import load_toml
+
+    cfg = load_toml(os.path.join(os.path.dirname(__file__), "..", "config", "liptrack.toml"), Config)
+    clock = [1000.0]
+    monkeypatch.setattr(rec_mod.time, "monotonic", lambda: clock[0])
+    w = SessionWriter(tmp_path / "long.mcap", cfg.recorder, "r", scene=False)
+    rng = __import__("random").Random(0)
+    sizes = {"sim/sensors": 900, "sim/truth": 700, "ctrl/telemetry": 3000, "ctrl/command": 500}
+    blobs = {k: bytes(rng.getrandbits(8) for _ in range(n)) for k, n in sizes.items()}
+
+    def run(seconds: float, tick0: int) -> int:
+        n = int(seconds * 200)
+        for k in range(tick0, tick0 + n):
+            clock[0] += 0.005
+            for topic, data in blobs.items():
+                w.write(Item(f"liptrack/r/{topic}", data, k * 5_000_000, k * 5_000_000))
+        return tick0 + n
+
+    tracemalloc.start()
+    try:
+        tick = run(10.0, 0)  # channels, schemas, first chunks: one-off
+        m0 = tracemalloc.get_traced_memory()[0]
+        run(50.0, tick)
+        m1 = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    w.finish()
+    per_hour = (m1 - m0) / 50.0 * 3600.0
+    assert per_hour < 6e6, f"writer memory grows {per_hour / 1e6:.1f} MB per hour of session"
+    info = session_info(tmp_path / "long.mcap")
+    assert info["topics"]["liptrack/r/sim/sensors"] == 12000
