@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import wire
-from .rotations import rot_x, rot_y
+from .rotations import matrix_to_quat, rot_x, rot_y
 
 ROBOT_XML = Path(__file__).resolve().parent.parent / "simrobot" / "models" / "hrp4c_like" / "robot.xml"
 
@@ -70,6 +70,16 @@ class IkResult:
     """A joint limit was active."""
 
 
+def quat_xyzw(rot: np.ndarray) -> np.ndarray:
+    """Pinocchio's free-flyer quaternion order [x, y, z, w] of a rotation matrix.
+
+    Not ``pin.Quaternion(R).coeffs()``: in pin 4.1 (eigenpy 3.13) that constructor leaks 80
+    bytes of native memory per call (seen as the controller's steady memory
+    growth in the one-hour soak, issue 10; ``tests/test_kinematics.py`` checks)."""
+    w, x, y, z = matrix_to_quat(np.asarray(rot))
+    return np.array([x, y, z, w])
+
+
 class Kinematics:
     """Forward and inverse kinematics of the robot (one instance per thread)."""
 
@@ -108,7 +118,7 @@ class Kinematics:
         if p_b is not None:
             q[0:3] = p_b
         if rot_b is not None:
-            q[3:7] = pin.Quaternion(np.asarray(rot_b)).coeffs()  # x, y, z, w
+            q[3:7] = quat_xyzw(rot_b)
         q[self.qidx] = joints
         return q
 
@@ -248,7 +258,7 @@ class Kinematics:
         m, d = self.model, self.data
         q = self._q
         q[0:3] = target.p_b
-        q[3:7] = pin.Quaternion(target.rot_b).coeffs()
+        q[3:7] = quat_xyzw(target.rot_b)
         joints = np.array(joints_init, dtype=float)
         np.clip(joints, self.lower, self.upper, out=joints)
         e = np.empty(15)

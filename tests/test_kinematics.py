@@ -78,3 +78,45 @@ def test_ik_respects_limits_and_stretched_knee(kin):
     near.p_r = near.p_r + np.array([0.0, 0.0, -1e-4])
     j2 = kin.ik(near, j1).joints
     assert np.max(np.abs(j2 - j1)) < 0.02
+
+
+def test_free_flyer_quaternion_matches_pinocchio(kin):
+    import pinocchio as pin
+
+    from controller.kinematics import quat_xyzw
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        R = rpy(*rng.uniform(-3.0, 3.0, 3))
+        q = quat_xyzw(R)
+        ref = pin.Quaternion(R).coeffs()
+        assert np.allclose(q, ref, atol=1e-12) or np.allclose(q, -ref, atol=1e-12)
+        assert np.allclose(pin.Quaternion(q[3], q[0], q[1], q[2]).toRotationMatrix(), R, atol=1e-12)
+
+
+def test_kinematics_per_tick_calls_hold_no_native_memory(kin):
+    """The controller's steady memory growth in the soak (issue 10) was native:
+    pin.Quaternion(R) leaked 80 bytes per call. Every tick's kinematics calls
+    must leave malloc's in-use bytes where they were (glibc's mallinfo2)."""
+    from controller import memstats
+
+    if memstats._mallinfo2 is None:
+        pytest.skip("needs glibc's mallinfo2")
+    joints = default_stand_joints(kin)
+    R = rpy(0.02, -0.03, 0.1)
+
+    def tick() -> None:
+        qm = kin.configuration(joints, np.array([0.0, 0.0, 0.8]), R)
+        fr = kin.frames(qm)
+        kin.frame_placement(kin.f_ft_r)
+        kin.ik(fr, joints, max_iters=4, tol=1e-7)
+
+    for _ in range(500):
+        tick()
+    n = 10000
+    m0 = memstats.process_memory()["malloc_in_use_kb"]
+    for _ in range(n):
+        tick()
+    m1 = memstats.process_memory()["malloc_in_use_kb"]
+    per_tick = (m1 - m0) * 1024.0 / n
+    assert per_tick < 8.0, f"{per_tick:.1f} bytes of native memory held per tick"
