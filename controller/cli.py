@@ -8,12 +8,15 @@ parsing never lives in ``main`` itself, so tests can call ``main`` directly.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
+from typing import Any
 
 from .config import Config, ConfigError, load_config
 
@@ -619,8 +622,27 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=1, help="push-sweep: trials in parallel")
+    p.add_argument(
+        "--workers", type=int, default=1, metavar="N", help="push-sweep: trials in parallel on this machine (0: none)"
+    )
     p.add_argument("--short", action="store_true", help="a quick, rough version (fewer steps, coarse sweep)")
+    g = p.add_argument_group(
+        "push-sweep on other hosts",
+        "Trials also run on every `liptrack worker` found on the Zenoh network, e.g. through a router: "
+        "liptrack experiment push-sweep --remote --connect tcp/ROUTER:7447 --workers 0",
+    )
+    g.add_argument("--remote", action="store_true", help="use the workers on the Zenoh network too")
+    g.add_argument(
+        "--connect",
+        metavar="LOCATOR",
+        action="append",
+        default=[],
+        help="Zenoh endpoint to reach the workers, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
+    )
+    g.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, access control) applied first")
+    g.add_argument("--min-workers", type=int, default=1, metavar="N", help="wait for N workers before starting")
+    g.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for them, s")
+    g.add_argument("--config", metavar="FILE", help="TOML config (network settings)")
     p.set_defaults(func=_experiment_run)
 
 
@@ -650,8 +672,9 @@ def _experiment_run(args: argparse.Namespace) -> int:
             prog.update(tasks[name], completed=frac)
 
         try:
-            figs = run_experiment(args.name, Path(args.out), args.seed, progress, args.workers, args.short)
-        except RuntimeError as e:
+            with _trial_pool(args) as pool:
+                figs = run_experiment(args.name, Path(args.out), args.seed, progress, args.workers, args.short, pool)
+        except (RuntimeError, ValueError) as e:
             print(f"liptrack experiment: {e}", file=sys.stderr)
             return 1
     if args.json:
@@ -660,6 +683,40 @@ def _experiment_run(args: argparse.Namespace) -> int:
         _print_figures(args.name, figs)
         print(f"figures and plots in {args.out}")
     return 0
+
+
+@contextlib.contextmanager
+def _trial_pool(args: argparse.Namespace) -> Iterator[Any]:
+    """push-sweep's slots: ``--workers`` local pairs, plus the network's workers with ``--remote``."""
+    if args.workers < 0:
+        raise ValueError("--workers must be >= 0")
+    if not args.remote:
+        if args.workers == 0:
+            raise ValueError("--workers 0 needs --remote (someone has to run the trials)")
+        yield None
+        return
+    from .net import open_session
+    from .trials import TrialPool
+
+    cfg = load_config(args.config)
+    net = replace(cfg.network, connect=cfg.network.connect + tuple(args.connect))
+    if args.zenoh_config:
+        net = replace(net, zenoh_config=args.zenoh_config)
+    net.validate()
+    with open_session(net, listen=False) as session:
+        pool = TrialPool(local=args.workers, session=session)
+        try:
+            n = pool.wait_for_workers(args.min_workers, args.wait)
+            if n < args.min_workers:
+                raise RuntimeError(
+                    f"found {n} worker(s) on the network within {args.wait:.0f} s, wanted {args.min_workers}: "
+                    "start `liptrack worker --connect tcp/ROUTER:7447` on the other hosts"
+                )
+            for w in pool.workers.values():
+                print(f"worker {w.name} on {w.host}: {w.slots} slot(s)", file=sys.stderr)
+            yield pool
+        finally:
+            pool.close()
 
 
 def _print_figures(name: str, figs: dict) -> None:
@@ -775,6 +832,32 @@ def _router_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_router_run)
 
 
+def _worker_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "worker",
+        help="run batch trials (push-sweep) for other machines",
+        description="Join a Zenoh network (normally a router: --connect tcp/ROUTER:7447) and run the "
+        "trials that `liptrack experiment push-sweep --remote` sends, each as an emulator+controller "
+        "pair on this host. Listens on nothing.",
+    )
+    add_common(p)
+    p.add_argument(
+        "--slots", type=int, default=1, metavar="N", help="trials at once (default 1; about one per 2 cores)"
+    )
+    p.add_argument("--name", help="worker name (default HOSTNAME-PID)")
+    p.set_defaults(func=_worker_run)
+
+
+def _worker_run(args: argparse.Namespace) -> int:
+    from .worker import main
+
+    if args.slots < 1:
+        print("liptrack worker: --slots must be >= 1", file=sys.stderr)
+        return 2
+    cfg = config_from_args(args)
+    return main(cfg, args.name, args.slots, stop_on_signals())
+
+
 def _router_run(args: argparse.Namespace) -> int:
     from .router import main
 
@@ -790,6 +873,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _bench_parser,
     _soak_parser,
     _router_parser,
+    _worker_parser,
     _record_parser,
     _replay_parser,
     _recover_parser,
@@ -834,7 +918,28 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+PARENT_ENV = "LIPTRACK_PARENT_PID"
+"""Set by a supervisor (``liptrack run``, a worker's trial) for the services it
+starts: they stop when that process dies, even by SIGKILL (Linux)."""
+
+
+def _die_with_parent() -> None:
+    want = os.environ.pop(PARENT_ENV, None)
+    if not want or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        return
+    if str(os.getppid()) != want:  # the parent died before prctl
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def main(argv: list[str] | None = None) -> int:
+    _die_with_parent()
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     if not getattr(args, "func", None):

@@ -39,6 +39,7 @@ import zenoh
 from . import wire
 from .config import Config
 from .kinematics import Kinematics
+from .memstats import process_memory
 from .net import Latest, open_session
 from .params import ParamError, ParamSet, describe, get_params, implied, validate_set
 from .pattern import SUPPORT_NAMES, Pattern
@@ -419,6 +420,7 @@ class Core:
             params_version=self.params_version,
             ticks_total=self.ticks,
             sim_alive=sim_alive,
+            memory=process_memory(),
         )
 
 

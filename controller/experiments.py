@@ -23,6 +23,7 @@ from . import wire
 from .lipm import discretize, omega, simulate
 from .run import RunOptions, RunResult, run_scenario
 from .tracking import step_response_matrices
+from .trials import TrialPool
 
 EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep")
 DT = 0.005
@@ -435,7 +436,7 @@ def ankle_limit(direction: str) -> float:
 _interrupted = threading.Event()
 
 
-def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, workdir: Path) -> bool:
+def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, pool: TrialPool) -> bool:
     if _interrupted.is_set():
         raise RuntimeError("interrupted")
     dx, dy = PUSH_DIRS[direction]
@@ -458,27 +459,35 @@ def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, s
             duration=4.0,
             pushes=[(0.5, (dx * f, dy * f, 0.0), PUSH_DURATION)],
         )
-    res = run_scenario(opts)
+    res = pool.run(opts)
     if not res.ok:
         raise RuntimeError(res.error)
     return not res.fell
 
 
 def bisect_impulse(
-    direction: str, walking: bool, stabilizer: bool, seed: int, workdir: Path, hi: float = 40.0, tol: float = 1.0
+    direction: str,
+    walking: bool,
+    stabilizer: bool,
+    seed: int,
+    pool: TrialPool | None = None,
+    hi: float = 40.0,
+    tol: float = 1.0,
 ) -> dict[str, Any]:
-    """Largest survivable impulse by bisection on [0, hi] (N s)."""
+    """Largest survivable impulse by bisection on [0, hi] (N s). The trials run
+    on ``pool`` (default: one local pair)."""
+    pool = pool or TrialPool(local=1)
     lo = 0.0
     trials = []
-    if not _survives(0.0, direction, walking, stabilizer, seed, workdir):
+    if not _survives(0.0, direction, walking, stabilizer, seed, pool):
         return {"max_impulse_ns": 0.0, "trials": [(0.0, False)]}
     trials.append((0.0, True))
-    if _survives(hi, direction, walking, stabilizer, seed, workdir):
+    if _survives(hi, direction, walking, stabilizer, seed, pool):
         return {"max_impulse_ns": hi, "trials": [*trials, (hi, True)], "capped": True}
     trials.append((hi, False))
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        ok = _survives(mid, direction, walking, stabilizer, seed, workdir)
+        ok = _survives(mid, direction, walking, stabilizer, seed, pool)
         trials.append((mid, ok))
         lo, hi = (mid, hi) if ok else (lo, mid)
     return {"max_impulse_ns": lo, "trials": trials}
@@ -492,16 +501,23 @@ def push_sweep(
     directions: tuple[str, ...] = ("forward", "backward", "sideways"),
     tol: float = 1.0,
     hi: float = 40.0,
+    pool: TrialPool | None = None,
 ) -> dict[str, Any]:
+    """Largest survivable push per condition, direction and stabilizer on/off.
+    The bisections run side by side; ``pool`` decides where each trial runs
+    (default: ``workers`` local pairs; see :class:`~controller.trials.TrialPool`
+    for workers on other hosts)."""
     jobs = [(d, w, s) for w in (False, True) for d in directions for s in (True, False)]
     done = 0
     results: dict[str, Any] = {}
+    pool = pool or TrialPool(local=max(1, workers))
 
     def one(job: tuple[str, bool, bool]) -> tuple[tuple[str, bool, bool], dict[str, Any]]:
         d, w, s = job
-        return job, bisect_impulse(d, w, s, seed, out, hi=hi, tol=tol)
+        return job, bisect_impulse(d, w, s, seed, pool, hi=hi, tol=tol)
 
-    ex = ThreadPoolExecutor(max_workers=max(1, workers))
+    # one thread per bisection: the pool's free slots set how many trials run at once
+    ex = ThreadPoolExecutor(max_workers=len(jobs))
     _interrupted.clear()
     try:
         for job, r in ex.map(one, jobs):
@@ -556,14 +572,24 @@ def push_sweep(
         "walking_phase": WALK_PUSH_PHASE,
         "resolution_ns": tol,
         "plot": "push-sweep.png",
+        "trials_by_worker": dict(pool.done_by),
+        "trial_retries": pool.retries,
     }
 
 
 # ------------------------------------------------------------------------- all
 def run_experiment(
-    name: str, out: Path, seed: int = 0, progress: Progress | None = None, workers: int = 1, short: bool = False
+    name: str,
+    out: Path,
+    seed: int = 0,
+    progress: Progress | None = None,
+    workers: int = 1,
+    short: bool = False,
+    pool: TrialPool | None = None,
 ) -> dict[str, Any]:
-    """Run one experiment (or ``all``); ``short`` is a quick, rough version for tests."""
+    """Run one experiment (or ``all``); ``short`` is a quick, rough version for
+    tests. push-sweep's trials run on ``pool`` if given, else on ``workers``
+    local pairs."""
     out.mkdir(parents=True, exist_ok=True)
     if name == "step-response":
         figs = step_response(out, seed, progress)
@@ -575,12 +601,12 @@ def run_experiment(
         figs = pavement(out, seed, progress, short=short)
     elif name == "push-sweep":
         figs = (
-            push_sweep(out, seed, progress, workers=workers, directions=("sideways",), tol=10.0, hi=20.0)
+            push_sweep(out, seed, progress, workers=workers, directions=("sideways",), tol=10.0, hi=20.0, pool=pool)
             if short
-            else push_sweep(out, seed, progress, workers=workers)
+            else push_sweep(out, seed, progress, workers=workers, pool=pool)
         )
     elif name == "all":
-        figs = {n: run_experiment(n, out, seed, progress, workers, short) for n in EXPERIMENTS}
+        figs = {n: run_experiment(n, out, seed, progress, workers, short, pool) for n in EXPERIMENTS}
         (out / "summary.md").write_text(summary_markdown(figs))
     else:
         raise ValueError(f"unknown experiment {name!r}; one of {', '.join((*EXPERIMENTS, 'all'))}")

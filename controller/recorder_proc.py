@@ -25,7 +25,8 @@ def spawn_recorder(
     ]
     if config:
         args += ["--config", config]
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # the recorder stops (and finishes its file) when its supervisor dies: see controller.cli.PARENT_ENV
+    env = dict(os.environ, PYTHONUNBUFFERED="1", LIPTRACK_PARENT_PID=str(os.getpid()))
     return subprocess.Popen(
         args,
         env=env,

@@ -59,6 +59,8 @@ class RunOptions:
     quiet: bool = True
     progress: Any = None
     """Callable(fraction 0..1) for progress bars."""
+    stop: threading.Event | None = None
+    """Set it to abandon the run: the services are stopped, the result says so."""
 
 
 @dataclass
@@ -98,8 +100,10 @@ def free_port() -> int:
 
 
 def _spawn(args: list[str], quiet: bool) -> subprocess.Popen:
+    """Start a service (``python -m ...``) that stops when this process dies."""
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    env["LIPTRACK_PARENT_PID"] = str(os.getpid())  # see controller.cli.PARENT_ENV
     return subprocess.Popen(
         [sys.executable, "-m", *args],
         stdout=subprocess.DEVNULL if quiet else None,
@@ -219,6 +223,8 @@ def run_scenario(opts: RunOptions) -> RunResult:
             last_frac = 0.0
             while time.monotonic() < deadline:
                 time.sleep(0.02)
+                if opts.stop is not None and opts.stop.is_set():
+                    raise RuntimeError("stopped")
                 for p in procs:
                     if p.poll() is not None and p is not rec:
                         err = p.stderr.read().decode(errors="replace")[-2000:] if p.stderr else ""

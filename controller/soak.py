@@ -15,19 +15,13 @@ import numpy as np
 
 from . import wire
 from .config import NetworkConfig
+from .memstats import rss_kb
 from .net import open_session
 from .run import _query, _query_json, _spawn, _wait_keys, free_port, stop_procs
 
 
 def _rss_kb(pid: int) -> int | None:
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
+    return rss_kb(pid)
 
 
 def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str, Any]:
@@ -40,6 +34,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
     procs: dict[str, Any] = {}
     samples: list[dict[str, Any]] = []
     actions: list[str] = []
+    ctrl_mem: list[dict[str, float]] = []
     fell = 0
     with open_session(NetworkConfig(robot=robot, endpoint=endpoint)) as s:
 
@@ -83,6 +78,8 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
                     k += 1
                     cs = _query(s, keys.ctrl_control, wire.CtrlControlRequest(op="status"), wire.CtrlControlReply)
                     state = cs.status.state if cs.status else "?"
+                    if cs.status is not None and cs.status.memory:
+                        ctrl_mem.append({"t": now - t0, **cs.status.memory})
                     if state == "fallen":
                         fell += 1
                         _query(s, keys.sim_control, wire.SimControlRequest(op="reset"), wire.SimControlReply)
@@ -147,6 +144,24 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
         "sensor_messages_seen": len(tk),
         "falls": fell,
         "memory": mem,
+        "controller_memory": _memory_trend(ctrl_mem),
         "samples": samples,
         "actions": actions,
     }
+
+
+def _memory_trend(rows: list[dict[str, float]]) -> dict[str, Any]:
+    """First, last and least-squares slope per hour of each memory figure, from
+    the second minute on (the first holds one-off growth: patterns, caches)."""
+    rows = [r for r in rows if r["t"] >= 60.0] or rows
+    if len(rows) < 2:
+        return {}
+    t = np.array([r["t"] for r in rows])
+    out: dict[str, Any] = {}
+    for k in rows[0]:
+        if k == "t" or not all(k in r for r in rows):
+            continue
+        y = np.array([r[k] for r in rows])
+        slope = float(np.polyfit(t, y, 1)[0]) * 3600.0 if np.ptp(t) > 0 else 0.0
+        out[k] = {"first": float(y[0]), "last": float(y[-1]), "per_hour": slope}
+    return out

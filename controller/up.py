@@ -9,6 +9,7 @@ is complete.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -32,7 +33,9 @@ class UpOptions:
 
 
 def _spawn(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "controller.cli", *args], start_new_session=True)
+    # the services stop with `liptrack up`, even if it is killed (controller.cli.PARENT_ENV)
+    env = dict(os.environ, LIPTRACK_PARENT_PID=str(os.getpid()))
+    return subprocess.Popen([sys.executable, "-m", "controller.cli", *args], start_new_session=True, env=env)
 
 
 def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:

@@ -48,5 +48,12 @@ services:
     ports:
       - "127.0.0.1:8080:8080"
 
+  # batch trials for `liptrack experiment push-sweep --remote` (issue 9):
+  # `docker compose --profile batch up --scale worker=4`
+  worker:
+    <<: *liptrack
+    command: ["worker", "--slots", "1"]
+    profiles: ["batch"]
+
 volumes:
   sessions:

@@ -24,13 +24,14 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_compose_file_is_valid():
     c = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
     svc = c["services"]
-    assert set(svc) == {"router", "sim", "controller", "recorder", "dashboard"}
+    assert set(svc) == {"router", "sim", "controller", "recorder", "dashboard", "worker"}
     assert svc["router"]["image"].startswith("eclipse/zenoh")
-    for name in ("sim", "controller", "recorder", "dashboard"):
+    for name in ("sim", "controller", "recorder", "dashboard", "worker"):
         s = svc[name]
         assert s["build"]["dockerfile"] == "docker/Dockerfile" and "router" in s["depends_on"]
         assert s["environment"]["LIPTRACK_CONNECT"] == "tcp/router:7447"
-        assert s["command"][0] in ("sim", "controller", "record", "dashboard")
+        assert s["command"][0] in ("sim", "controller", "record", "dashboard", "worker")
+    assert svc["worker"]["profiles"] == ["batch"]  # batch trials only when asked for
     assert "sessions:/sessions" in svc["recorder"]["volumes"] and "sessions" in c["volumes"]
     assert svc["dashboard"]["ports"] == ["127.0.0.1:8080:8080"]
     assert "LIPTRACK_TOKEN" in svc["dashboard"]["environment"]
@@ -73,11 +74,13 @@ def test_services_listen_on_loopback_only(tmp_path):
         "recorder": spawn(["controller.cli", "record", *net.args, "--out", str(tmp_path / "r.mcap")]),
         "dashboard": spawn(["dashboard", *net.args, "--port", str(port)]),
         "router": spawn(["controller.cli", "router", "--listen", f"tcp/127.0.0.1:{free_port()}"]),
+        "worker": spawn(["controller.cli", "worker", *net.args, "--name", "wl" + net.robot]),
     }
     try:
         with client(net, listen=False) as s:
             wait_alive(s, net.keys.alive_dashboard, timeout=60)
             wait_alive(s, net.keys.alive_recorder, timeout=60)
+            wait_alive(s, wire.WorkerKeys("wl" + net.robot).alive, timeout=60)
             time.sleep(1.0)
         for name, p in procs.items():
             addrs = _listening(p.pid)
@@ -229,3 +232,83 @@ def test_emulator_and_controller_on_two_hosts_through_a_router():
                 p.kill()
         subprocess.run(["ip", "netns", "del", a], capture_output=True)
         subprocess.run(["ip", "netns", "del", b], capture_output=True)
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
+def test_push_sweep_trials_on_a_worker_on_another_host():
+    """The router and `liptrack experiment push-sweep --remote --workers 0` on
+    host A, a `liptrack worker` on host B: every trial runs on B, through the
+    router, and the sweep's figures come back to A."""
+    import json
+
+    tag = uuid.uuid4().hex[:4]
+    a, b = f"lpa{tag}", f"lpb{tag}"
+    va, vb = f"wa{tag}", f"wb{tag}"
+
+    def ip(*args: str) -> None:
+        subprocess.run(["ip", *args], check=True, capture_output=True)
+
+    ip("netns", "add", a)
+    ip("netns", "add", b)
+    procs = []
+    try:
+        ip("link", "add", va, "type", "veth", "peer", "name", vb)
+        ip("link", "set", va, "netns", a)
+        ip("link", "set", vb, "netns", b)
+        ip("-n", a, "addr", "add", "10.78.0.1/24", "dev", va)
+        ip("-n", b, "addr", "add", "10.78.0.2/24", "dev", vb)
+        for ns, dev in ((a, va), (b, vb)):
+            ip("-n", ns, "link", "set", dev, "up")
+            ip("-n", ns, "link", "set", "lo", "up")
+        router = "tcp/10.78.0.1:7447"
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+
+        def run_in(ns: str, *args: str) -> subprocess.Popen:
+            return subprocess.Popen(
+                ["ip", "netns", "exec", ns, sys.executable, "-m", "controller.cli", *args],
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+
+        procs.append(run_in(a, "router", "--listen", router, "-q"))
+        procs.append(run_in(b, "worker", "--connect", router, "--name", "hostb", "--slots", "2", "-q"))
+        head = run_in(
+            a,
+            "experiment",
+            "push-sweep",
+            "--short",
+            "--remote",
+            "--connect",
+            router,
+            "--workers",
+            "0",
+            "--wait",
+            "60",
+            "--out",
+            f"/tmp/lt-ps-{tag}",
+            "--json",
+        )
+        out, err = head.communicate(timeout=600)
+        assert head.returncode == 0, err[-3000:]
+        figs = json.loads(out)
+        assert "worker hostb on" in err
+        # every trial ran on host B
+        assert set(figs["trials_by_worker"]) == {"hostb"} and figs["trials_by_worker"]["hostb"] >= 4
+        standing = next(r for r in figs["table"] if r["condition"] == "standing")
+        walking = next(r for r in figs["table"] if r["condition"] == "walking")
+        assert standing["stabilizer_on_ns"] >= 10.0  # about 23 N s measured with the full sweep
+        assert walking["stabilizer_off_ns"] == 0.0  # open loop, the walk falls without a push
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        subprocess.run(["ip", "netns", "del", a], capture_output=True)
+        subprocess.run(["ip", "netns", "del", b], capture_output=True)
+        shutil.rmtree(f"/tmp/lt-ps-{tag}", ignore_errors=True)

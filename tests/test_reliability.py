@@ -219,6 +219,8 @@ def test_soak_short():
     assert d["falls"] == 0
     assert all(abs(v) < 20 for v in d["memory"].values())
     assert len(d["actions"]) >= 2
+    cm = d["controller_memory"]  # the controller's own figures, from its status replies
+    assert cm["rss_kb"]["last"] > 50_000 and cm["py_blocks"]["last"] > 10_000
 
 
 def _children(pid: int) -> list[int]:

@@ -116,6 +116,18 @@ def sample(t: type) -> msgspec.Struct:
         return wire.CtrlControlRequest(op="start", pattern="walk", overrides={"steps": 4})
     if t is wire.CtrlControlReply:
         return wire.CtrlControlReply(ok=False, error="no", status=sample(wire.CtrlStatus))
+    if t is wire.Push:
+        return wire.Push(at_s=2.5, force=[0.0, 40.0, 0.0], duration_s=0.1)
+    if t is wire.TrialRequest:
+        return wire.TrialRequest(
+            id="t1", scenario="walk", overrides={"steps": 4.0}, pushes=[sample(wire.Push)], gains={"k_c": 4.0}
+        )
+    if t is wire.TrialResult:
+        return wire.TrialResult(fell=False, steps_completed=4, distance_m=0.9, zmp_rms_m=None)
+    if t is wire.TrialReply:
+        return wire.TrialReply(id="t1", ok=True, worker="w1", host="b", result=sample(wire.TrialResult))
+    if t is wire.WorkerInfo:
+        return wire.WorkerInfo(name="w1", host="b", slots=2, busy=1)
     raise AssertionError(f"no sample for {t}")
 
 
@@ -150,9 +162,20 @@ def test_keys_are_under_the_robot_namespace():
     keys = [v for n, v in vars(k).items() if isinstance(v, str) and n not in ("robot", "ns")]
     assert all(v.startswith("liptrack/r2/") for v in keys)
     assert len(set(keys)) == len(keys)
-    for bad in ("", "a/b", "x*"):
+    for bad in ("", "a/b", "x*", "_workers"):
         with pytest.raises(ValueError):
             wire.Keys(bad)
+
+
+def test_worker_keys_beside_the_robots():
+    w = wire.WorkerKeys("hostb")
+    assert w.trial.startswith(wire.WORKERS_NS + "/") and w.alive.startswith(wire.WORKERS_NS + "/alive/")
+    assert wire.WorkerKeys.name_of_alive(w.alive) == "hostb"
+    # no robot's namespace can contain a worker key
+    assert not wire.WORKERS_NS.startswith(wire.Keys("r2").ns)
+    for bad in ("", "a/b", "x*"):
+        with pytest.raises(ValueError):
+            wire.WorkerKeys(bad)
 
 
 good = wire.encode(sample(wire.Sensors))
