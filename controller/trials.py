@@ -87,6 +87,7 @@ def run_result_of(req: wire.TrialRequest, r: wire.TrialResult) -> RunResult:
 @dataclass(frozen=True)
 class _Slot:
     worker: str  # LOCAL or a worker's name
+    generation: int = 0  # which appearance of that worker (a restarted worker gets new slots)
 
 
 class TrialPool:
@@ -104,6 +105,7 @@ class TrialPool:
         self.lock = threading.Lock()
         self.workers: dict[str, wire.WorkerInfo] = {}
         self.gone: set[str] = set()
+        self.generation: dict[str, int] = {}
         self.done_by: Counter[str] = Counter()
         self.retries = 0
         self.local = local
@@ -144,9 +146,10 @@ class TrialPool:
                 return
             self.gone.discard(name)
             self.workers[name] = info
+            gen = self.generation[name] = self.generation.get(name, 0) + 1
         log.info("worker %s on %s: %d slots", name, info.host, info.slots)
         for _ in range(info.slots):
-            self.free.put(_Slot(name))
+            self.free.put(_Slot(name, gen))
 
     def wait_for_workers(self, n: int, timeout_s: float) -> int:
         """Wait until ``n`` workers are known (or the timeout). Returns how many are."""
@@ -205,8 +208,10 @@ class TrialPool:
                     raise RuntimeError("no slots: no local pairs and no workers on the network") from None
                 continue
             with self.lock:
-                if slot.worker != LOCAL and slot.worker in self.gone:
-                    continue  # a slot of a worker that left: drop it
+                if slot.worker != LOCAL and (
+                    slot.worker in self.gone or slot.generation != self.generation.get(slot.worker)
+                ):
+                    continue  # a slot of a worker that left (or of its previous run): drop it
             return slot
 
     def _remote(self, worker: str, opts: RunOptions) -> RunResult:
