@@ -125,10 +125,15 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
         tk = sorted(set(ticks))
     lost = (tk[-1] - tk[0] + 1 - len(tk)) if tk else 0
     first, last = samples[0], samples[-1]
+    # from the first sample; and from the one after the first 5 minutes, which
+    # leaves out the one-off growth of the start (pattern generation, buffers)
+    warm = next((x for x in samples if x["t"] >= 300.0), None)
     mem = {}
     for key in first:
         if key.startswith("rss_") and first[key] and last.get(key):
             mem[key.replace("_kb", "_growth_pct")] = 100.0 * (last[key] - first[key]) / first[key]
+            if warm is not None and warm is not last and warm.get(key):
+                mem[key.replace("_kb", "_growth_after_5min_pct")] = 100.0 * (last[key] - warm[key]) / warm[key]
     late_rate = []
     for a, b in zip(samples, samples[1:]):
         dt_ = b["ticks"] - a["ticks"]
