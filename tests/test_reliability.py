@@ -102,8 +102,10 @@ def test_network_trouble_counted_and_survived():
                 wire.CtrlControlReply,
             )
             assert r.ok
-            events.wait(lambda e: e.kind == "pattern_end", timeout=240)
-            last = tele.snapshot()[-1]
+            end = events.wait(lambda e: e.kind == "pattern_end", timeout=240)
+            # telemetry and events are separate topics: the tick's telemetry may
+            # arrive just after its event, so wait for it rather than take the last
+            last = tele.wait(lambda m: m.tick >= end.tick and m.state != "walking", timeout=10)
             assert last.state == "standing"
             assert last.duplicate_sensors > 0 and last.stale_sensors > 0
             truth = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply)
