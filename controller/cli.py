@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import replace
 from typing import Any
 
-from .config import Config, ConfigError, load_config
+from .config import Config, ConfigError, NetworkConfig, load_config
 
 log = logging.getLogger("liptrack")
 
@@ -46,35 +46,46 @@ def stop_on_signals() -> threading.Event:
     return stop
 
 
-def add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", metavar="FILE", help="TOML config (default: config/liptrack.toml)")
-    p.add_argument("--robot", help="robot name: keys under liptrack/<robot>")
-    p.add_argument("--endpoint", metavar="LOCATOR", help="Zenoh meeting endpoint (default tcp/127.0.0.1:7447)")
+def add_network(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str = "also connect to") -> None:
+    """--connect and --zenoh-config: how to reach other hosts (see :func:`network_from_args`)."""
     p.add_argument(
         "--connect",
         metavar="LOCATOR",
         action="append",
         default=[],
-        help="also connect to this Zenoh endpoint, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
+        help=f"{what} this Zenoh endpoint, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
     )
     p.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, access control) applied first")
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML config (default: config/liptrack.toml)")
+    p.add_argument("--robot", help="robot name: keys under liptrack/<robot>")
+    p.add_argument("--endpoint", metavar="LOCATOR", help="Zenoh meeting endpoint (default tcp/127.0.0.1:7447)")
+    add_network(p)
     p.add_argument("-v", "--verbose", action="count", default=0)
     p.add_argument("-q", "--quiet", action="store_true")
 
 
-def config_from_args(args: argparse.Namespace) -> Config:
-    cfg = load_config(args.config)
+def network_from_args(cfg: Config, args: argparse.Namespace) -> NetworkConfig:
+    """The config's network with the command line's --robot, --endpoint,
+    --connect and --zenoh-config (those the command has) applied, validated."""
     net = cfg.network
-    if args.robot:
+    if getattr(args, "robot", None):
         net = replace(net, robot=args.robot)
-    if args.endpoint:
+    if getattr(args, "endpoint", None):
         net = replace(net, endpoint=args.endpoint)
     if args.connect:
         net = replace(net, connect=net.connect + tuple(args.connect))
     if getattr(args, "zenoh_config", None):
         net = replace(net, zenoh_config=args.zenoh_config)
     net.validate()
-    return replace(cfg, network=net)
+    return net
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    cfg = load_config(args.config)
+    return replace(cfg, network=network_from_args(cfg, args))
 
 
 # ---------------------------------------------------------------- liptrack sim
@@ -632,14 +643,7 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         "liptrack experiment push-sweep --remote --connect tcp/ROUTER:7447 --workers 0",
     )
     g.add_argument("--remote", action="store_true", help="use the workers on the Zenoh network too")
-    g.add_argument(
-        "--connect",
-        metavar="LOCATOR",
-        action="append",
-        default=[],
-        help="Zenoh endpoint to reach the workers, e.g. tcp/HOST:7447 (repeatable; or $LIPTRACK_CONNECT)",
-    )
-    g.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, access control) applied first")
+    add_network(g, "reach the workers through")
     g.add_argument("--min-workers", type=int, default=1, metavar="N", help="wait for N workers before starting")
     g.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for them, s")
     g.add_argument("--config", metavar="FILE", help="TOML config (network settings)")
@@ -698,11 +702,7 @@ def _trial_pool(args: argparse.Namespace) -> Iterator[Any]:
     from .net import open_session
     from .trials import TrialPool
 
-    cfg = load_config(args.config)
-    net = replace(cfg.network, connect=cfg.network.connect + tuple(args.connect))
-    if args.zenoh_config:
-        net = replace(net, zenoh_config=args.zenoh_config)
-    net.validate()
+    net = network_from_args(load_config(args.config), args)
     with open_session(net, listen=False) as session:
         pool = TrialPool(local=args.workers, session=session)
         try:

@@ -20,10 +20,6 @@ from .net import open_session
 from .run import _query, _query_json, _spawn, _wait_keys, free_port, stop_procs
 
 
-def _rss_kb(pid: int) -> int | None:
-    return rss_kb(pid)
-
-
 def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str, Any]:
     robot = f"soak{os.getpid()}x{int(time.time()) % 100000}"  # unique: several soaks may run at once
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -69,7 +65,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
                             "t": now - t0,
                             "late": st.status.late_commands,
                             "ticks": st.status.ticks_total,
-                            **{f"rss_{n}_kb": _rss_kb(p.pid) for n, p in procs.items()},
+                            **{f"rss_{n}_kb": rss_kb(p.pid) for n, p in procs.items()},
                         }
                     )
                     next_sample = now + 10.0
@@ -115,7 +111,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
                     "t": time.monotonic() - t0,
                     "late": st.status.late_commands,
                     "ticks": st.status.ticks_total,
-                    **{f"rss_{n}_kb": _rss_kb(p.pid) for n, p in procs.items()},
+                    **{f"rss_{n}_kb": rss_kb(p.pid) for n, p in procs.items()},
                 }
             )
         finally:

@@ -125,3 +125,17 @@ def wait_alive(session: zenoh.Session, key: str, timeout: float = 30.0) -> None:
                 return
         time.sleep(0.05)
     raise TimeoutError(f"{key} not alive within {timeout} s")
+
+
+def children(pid: int) -> list[int]:
+    """Pids of the direct children of ``pid`` (Linux /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(d))
+            except (OSError, ValueError, IndexError):
+                pass
+    return out

@@ -1,6 +1,7 @@
 """Beyond one machine (issue 9): containers, loopback-only services, namespaces,
 and emulator and controller on two network hosts through a router."""
 
+import contextlib
 import os
 import re
 import shutil
@@ -9,6 +10,7 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -167,67 +169,51 @@ with open_session(NetworkConfig(robot=robot, endpoint=endpoint), listen=False) a
 """
 
 
-@pytest.mark.integration
-@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
-def test_emulator_and_controller_on_two_hosts_through_a_router():
-    """Two Linux network namespaces joined by a veth pair; the router and the
-    emulator on host A (10.77.0.1), the controller on host B (10.77.0.2)."""
+@contextlib.contextmanager
+def _two_hosts(subnet: str) -> Iterator[tuple[str, str, Callable[..., subprocess.Popen]]]:
+    """Hosts A (``subnet.1``) and B (``subnet.2``): two Linux network namespaces
+    joined by a veth pair. Yields ``(a, b, run_in)``; ``run_in(ns, *python_args)``
+    starts ``python *python_args`` in a namespace. Everything started is stopped
+    and the namespaces deleted at the end."""
     tag = uuid.uuid4().hex[:4]
     a, b = f"lta{tag}", f"ltb{tag}"
     va, vb = f"va{tag}", f"vb{tag}"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    procs: list[subprocess.Popen] = []
 
     def ip(*args: str) -> None:
         subprocess.run(["ip", *args], check=True, capture_output=True)
 
+    def run_in(ns: str, *args: str) -> subprocess.Popen:
+        p = subprocess.Popen(
+            ["ip", "netns", "exec", ns, sys.executable, *args],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        procs.append(p)
+        return p
+
     ip("netns", "add", a)
     ip("netns", "add", b)
-    procs = []
     try:
         ip("link", "add", va, "type", "veth", "peer", "name", vb)
         ip("link", "set", va, "netns", a)
         ip("link", "set", vb, "netns", b)
-        ip("-n", a, "addr", "add", "10.77.0.1/24", "dev", va)
-        ip("-n", b, "addr", "add", "10.77.0.2/24", "dev", vb)
+        ip("-n", a, "addr", "add", f"{subnet}.1/24", "dev", va)
+        ip("-n", b, "addr", "add", f"{subnet}.2/24", "dev", vb)
         for ns, dev in ((a, va), (b, vb)):
             ip("-n", ns, "link", "set", dev, "up")
             ip("-n", ns, "link", "set", "lo", "up")
-        router = "tcp/10.77.0.1:7447"
-        robot = "nets" + tag
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-
-        def run_in(ns: str, *args: str) -> subprocess.Popen:
-            return subprocess.Popen(
-                ["ip", "netns", "exec", ns, sys.executable, "-m", *args],
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-
-        procs.append(run_in(a, "controller.cli", "router", "--listen", router))
-        time.sleep(1.0)
-        common = ["--robot", robot, "--endpoint", "tcp/127.0.0.1:7447", "--connect", router, "-q"]
-        procs.append(run_in(a, "simrobot", *common, "--mode", "lockstep"))
-        procs.append(run_in(b, "controller", *common, "--mode", "lockstep"))
-        obs = (
-            run_in(a, "-c", OBSERVER, robot, router)
-            if False
-            else subprocess.Popen(
-                ["ip", "netns", "exec", a, sys.executable, "-c", OBSERVER, robot, router],
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-        )
-        out, err = obs.communicate(timeout=300)
-        assert "WALKED 2" in out, out + err[-2000:]
+        yield a, b, run_in
     finally:
         for p in procs:
-            p.terminate()
+            if p.poll() is None:
+                p.terminate()
         for p in procs:
             try:
-                p.wait(timeout=5)
+                p.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 p.kill()
         subprocess.run(["ip", "netns", "del", a], capture_output=True)
@@ -236,47 +222,38 @@ def test_emulator_and_controller_on_two_hosts_through_a_router():
 
 @pytest.mark.integration
 @pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
-def test_push_sweep_trials_on_a_worker_on_another_host():
+def test_emulator_and_controller_on_two_hosts_through_a_router():
+    """Two Linux network namespaces joined by a veth pair; the router and the
+    emulator on host A (10.77.0.1), the controller on host B (10.77.0.2)."""
+    with _two_hosts("10.77.0") as (a, b, run_in):
+        router = "tcp/10.77.0.1:7447"
+        robot = "nets" + uuid.uuid4().hex[:4]
+        run_in(a, "-m", "controller.cli", "router", "--listen", router)
+        time.sleep(1.0)
+        common = ["--robot", robot, "--endpoint", "tcp/127.0.0.1:7447", "--connect", router, "-q"]
+        run_in(a, "-m", "simrobot", *common, "--mode", "lockstep")
+        run_in(b, "-m", "controller", *common, "--mode", "lockstep")
+        obs = run_in(a, "-c", OBSERVER, robot, router)
+        out, err = obs.communicate(timeout=300)
+        assert "WALKED 2" in out, out + err[-2000:]
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
+def test_push_sweep_trials_on_a_worker_on_another_host(tmp_path):
     """The router and `liptrack experiment push-sweep --remote --workers 0` on
     host A, a `liptrack worker` on host B: every trial runs on B, through the
     router, and the sweep's figures come back to A."""
     import json
 
-    tag = uuid.uuid4().hex[:4]
-    a, b = f"lpa{tag}", f"lpb{tag}"
-    va, vb = f"wa{tag}", f"wb{tag}"
-
-    def ip(*args: str) -> None:
-        subprocess.run(["ip", *args], check=True, capture_output=True)
-
-    ip("netns", "add", a)
-    ip("netns", "add", b)
-    procs = []
-    try:
-        ip("link", "add", va, "type", "veth", "peer", "name", vb)
-        ip("link", "set", va, "netns", a)
-        ip("link", "set", vb, "netns", b)
-        ip("-n", a, "addr", "add", "10.78.0.1/24", "dev", va)
-        ip("-n", b, "addr", "add", "10.78.0.2/24", "dev", vb)
-        for ns, dev in ((a, va), (b, vb)):
-            ip("-n", ns, "link", "set", dev, "up")
-            ip("-n", ns, "link", "set", "lo", "up")
+    with _two_hosts("10.78.0") as (a, b, run_in):
         router = "tcp/10.78.0.1:7447"
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-
-        def run_in(ns: str, *args: str) -> subprocess.Popen:
-            return subprocess.Popen(
-                ["ip", "netns", "exec", ns, sys.executable, "-m", "controller.cli", *args],
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-
-        procs.append(run_in(a, "router", "--listen", router, "-q"))
-        procs.append(run_in(b, "worker", "--connect", router, "--name", "hostb", "--slots", "2", "-q"))
+        cli = ("-m", "controller.cli")
+        run_in(a, *cli, "router", "--listen", router, "-q")
+        run_in(b, *cli, "worker", "--connect", router, "--name", "hostb", "--slots", "2", "-q")
         head = run_in(
             a,
+            *cli,
             "experiment",
             "push-sweep",
             "--short",
@@ -288,27 +265,16 @@ def test_push_sweep_trials_on_a_worker_on_another_host():
             "--wait",
             "60",
             "--out",
-            f"/tmp/lt-ps-{tag}",
+            str(tmp_path / "ps"),
             "--json",
         )
         out, err = head.communicate(timeout=600)
-        assert head.returncode == 0, err[-3000:]
-        figs = json.loads(out)
-        assert "worker hostb on" in err
-        # every trial ran on host B
-        assert set(figs["trials_by_worker"]) == {"hostb"} and figs["trials_by_worker"]["hostb"] >= 4
-        standing = next(r for r in figs["table"] if r["condition"] == "standing")
-        walking = next(r for r in figs["table"] if r["condition"] == "walking")
-        assert standing["stabilizer_on_ns"] >= 10.0  # about 23 N s measured with the full sweep
-        assert walking["stabilizer_off_ns"] == 0.0  # open loop, the walk falls without a push
-    finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        subprocess.run(["ip", "netns", "del", a], capture_output=True)
-        subprocess.run(["ip", "netns", "del", b], capture_output=True)
-        shutil.rmtree(f"/tmp/lt-ps-{tag}", ignore_errors=True)
+    assert head.returncode == 0, err[-3000:]
+    figs = json.loads(out)
+    assert "worker hostb on" in err
+    # every trial ran on host B
+    assert set(figs["trials_by_worker"]) == {"hostb"} and figs["trials_by_worker"]["hostb"] >= 4
+    standing = next(r for r in figs["table"] if r["condition"] == "standing")
+    walking = next(r for r in figs["table"] if r["condition"] == "walking")
+    assert standing["stabilizer_on_ns"] >= 10.0  # about 23 N s measured with the full sweep
+    assert walking["stabilizer_off_ns"] == 0.0  # open loop, the walk falls without a push

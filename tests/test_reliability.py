@@ -7,7 +7,7 @@ import time
 import msgspec
 import numpy as np
 import pytest
-from helpers import Collector, Net, client, query, services, spawn, stop, wait_alive
+from helpers import Collector, Net, children, client, query, services, spawn, stop, wait_alive
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_wire import sample
@@ -225,19 +225,6 @@ def test_soak_short():
     assert cm["rss_kb"]["last"] > 50_000 and cm["py_blocks"]["last"] > 10_000
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
-                        out.append(int(d))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
-
-
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
 @pytest.mark.parametrize(
     "command", [["run", "--scenario", "walk"], ["experiment", "walk", "--short", "--out", "{tmp}"]]
@@ -249,7 +236,7 @@ def test_sigterm_stops_the_processes_a_command_started(command, tmp_path):
     kids: list[int] = []
     t_end = time.monotonic() + 60
     while time.monotonic() < t_end and len(kids) < 2:
-        kids = _children(p.pid)
+        kids = children(p.pid)
         time.sleep(0.2)
     assert len(kids) >= 2, "the command did not start its processes"
     time.sleep(2.0)

@@ -1,6 +1,5 @@
 """Batch trials on local pairs and on `liptrack worker`s (issue 9)."""
 
-import os
 import signal
 import subprocess
 import sys
@@ -8,7 +7,7 @@ import threading
 import time
 
 import pytest
-from helpers import Net, spawn, stop
+from helpers import Net, children, spawn, stop
 
 from controller import wire
 from controller.net import open_session
@@ -65,19 +64,6 @@ def test_pool_without_slots_refuses():
         TrialPool(local=0).run(RunOptions(scenario="stand", duration=1.0))
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
-                        out.append(int(d))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
-
-
 def _alive(pid: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as f:
@@ -111,7 +97,7 @@ def test_worker_killed_mid_trial_the_trial_runs_elsewhere():
                 t_end = time.monotonic() + 60
                 pair: list[int] = []
                 while time.monotonic() < t_end and len(pair) < 2:
-                    pair = _children(worker.pid)
+                    pair = children(worker.pid)
                     time.sleep(0.2)
                 assert len(pair) >= 2, "the worker did not start its pair"
                 time.sleep(1.0)
