@@ -36,16 +36,17 @@ import msgspec
 import numpy as np
 import zenoh
 
-from . import wire
-from .config import Config
-from .kinematics import Kinematics
-from .memstats import process_memory
-from .net import Latest, open_session
-from .params import ParamError, ParamSet, describe, get_params, implied, validate_set
-from .pattern import SUPPORT_NAMES, Pattern
-from .pattern_io import PatternFileError, builtin_cached, load_csv
-from .rotations import mean_yaw, yaw_of
-from .stabilizer import Reference, Stabilizer
+from controller.motion.kinematics import Kinematics
+from controller.motion.pattern import SUPPORT_NAMES, Pattern
+from controller.motion.pattern_io import PatternFileError, builtin_cached, load_csv
+from controller.params import check_config, implied, validate_set
+from controller.stabilizer import Reference, Stabilizer
+from liptrack import wire
+from liptrack.config import Config
+from liptrack.maths.rotations import mean_yaw, yaw_of
+from liptrack.memstats import process_memory
+from liptrack.net import Latest, open_session
+from liptrack.params import ParamError, ParamSet, describe, get_params
 
 log = logging.getLogger("controller")
 
@@ -165,21 +166,21 @@ class Core:
             self.queued = ("file", pat)
             self.queued_name = pat.name
             return f"pattern {pat.name} ({pat.duration:.1f} s) queued"
-        from .pattern import BUILTIN
+        from controller.motion.pattern import BUILTIN
 
         if name not in BUILTIN:
             raise ValueError(f"unknown pattern {name!r}; built-in: {', '.join(BUILTIN)}")
         ov = dict(overrides or {})
         if "steps" in ov:
             ov["steps"] = int(ov["steps"])
-        from .footsteps import GaitParams
+        from controller.motion.footsteps import GaitParams
 
         allowed = {f for f in GaitParams.__dataclass_fields__}
         bad = [k for k in ov if k not in allowed]
         if bad:
             raise ValueError(f"unknown pattern parameter(s): {', '.join(bad)}")
         try:
-            from .pattern import BUILTIN_GAITS
+            from controller.motion.pattern import BUILTIN_GAITS
 
             replace(BUILTIN_GAITS[name], **ov).validate()
         except ValueError as e:
@@ -676,7 +677,11 @@ def _safe(x: Any) -> Any:
 
 
 def main(cfg: Config, stop: threading.Event | None = None, kin: Kinematics | None = None) -> int:
-    """Run the controller daemon until ``stop`` is set. Returns an exit code."""
+    """Run the controller daemon until ``stop`` is set. Returns an exit code.
+
+    Raises :class:`~liptrack.config.ConfigError` if the configured gains do not
+    give a stable closed loop (eq. 27)."""
+    check_config(cfg.controller)
     stop = stop or threading.Event()
     with open_session(cfg.network) as session:
         svc = ControllerService(cfg, session, kin)

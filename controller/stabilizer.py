@@ -26,21 +26,43 @@ from typing import Any
 
 import numpy as np
 
-from .attitude_kf import AttitudeParams, AttitudeState, attitude_init, attitude_predict, attitude_update
-from .chest_posture import ChestParams, ChestState, chest_posture_step, modified_chest_rotation
-from .com_estimator import ComEstimator, ComEstimatorParams, reframe
-from .foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step, modified_foot_rotation
-from .force_difference import ForceDiffParams, force_difference_step, modified_pelvis_rotation, pelvis_roll
-from .gains import Gains, Thresholds
-from .geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
-from .ground_frame import GroundFrame, ground_frame, relative
-from .kinematics import Frames, Kinematics
-from .landing import LandingParams, LandingState, landing_step
-from .lipm import omega
-from .rotations import rpy_of
-from .tracking import check_gains, parse_poles, step_response_control, tracking_control, tracking_gains
-from .zmp_distributor import distribute
-from .zmp_measure import FootSensorGeometry, sole_wrench, zmp_of_wrenches
+from controller.com_zmp.lipm import omega
+from controller.com_zmp.tracking import (
+    check_gains,
+    parse_poles,
+    step_response_control,
+    tracking_control,
+    tracking_gains,
+)
+from controller.estimation.attitude_kf import (
+    AttitudeParams,
+    AttitudeState,
+    attitude_init,
+    attitude_predict,
+    attitude_update,
+)
+from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
+from controller.estimation.ground_frame import GroundFrame, ground_frame, relative
+from controller.estimation.landing import LandingState, landing_step
+from controller.estimation.zmp_measure import FootSensorGeometry, sole_wrench, zmp_of_wrenches
+from controller.motion.kinematics import Frames, Kinematics
+from controller.posture_force.chest_posture import ChestParams, ChestState, chest_posture_step, modified_chest_rotation
+from controller.posture_force.foot_torque import (
+    FootTorqueParams,
+    FootTorqueState,
+    foot_torque_step,
+    modified_foot_rotation,
+)
+from controller.posture_force.force_difference import (
+    ForceDiffParams,
+    force_difference_step,
+    modified_pelvis_rotation,
+    pelvis_roll,
+)
+from controller.posture_force.zmp_distributor import distribute
+from liptrack.maths.geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
+from liptrack.maths.rotations import rpy_of
+from liptrack.params import Gains, LandingParams, Thresholds
 
 SOLE_X = (-0.09, 0.13)
 SOLE_Y = (-0.055, 0.055)

@@ -2,6 +2,7 @@
 
 import sys
 
-from controller.cli import main
+from dashboard.cli import add_parser
+from liptrack.cliargs import run_command
 
-sys.exit(main(["dashboard", *sys.argv[1:]]))
+sys.exit(run_command([add_parser], ["dashboard", *sys.argv[1:]]))

@@ -21,14 +21,13 @@ import numpy as np
 import viser
 import zenoh
 
-from controller import wire
-from controller.config import Config
-from controller.net import open_session
-from controller.rotations import matrix_to_quat
-from controller.scene import Scene, SceneBuilder
-
-from .robot_mesh import robot_meshes, terrain_mesh
-from .state import PLOTS, Live, ParamForm, Timeline, poles_text, status_markdown
+from dashboard.robot_mesh import robot_meshes, terrain_mesh
+from dashboard.state import PLOTS, Live, ParamForm, Timeline, poles_text, status_markdown
+from liptrack import wire
+from liptrack.config import Config
+from liptrack.maths.rotations import matrix_to_quat
+from liptrack.net import open_session
+from liptrack.session.scene import Scene, SceneBuilder
 
 log = logging.getLogger("dashboard")
 

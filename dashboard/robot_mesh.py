@@ -64,7 +64,8 @@ def terrain_mesh(
     cell: float = 0.1,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """A mesh of the terrain (None for flat ground: the grid shows it)."""
-    from simrobot.terrain import height_at, parse_terrain
+    from liptrack.terrain_spec import parse_terrain
+    from simrobot.terrain import height_at
 
     t = parse_terrain(spec)
     if t.kind == "flat":

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from controller import wire
+from liptrack import wire
 
 PLOTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     # plot -> (title, [(series label, telemetry path)]); paths index Telemetry fields
@@ -224,7 +224,7 @@ class Timeline:
     def __init__(self, path: str) -> None:
         import msgspec
 
-        from controller.replay import open_messages, session_info
+        from liptrack.session.replay import open_messages, session_info
 
         self.path = path
         info = session_info(path)

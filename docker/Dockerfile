@@ -9,6 +9,7 @@ RUN groupadd --system liptrack && useradd --system --gid liptrack --create-home 
 
 WORKDIR /opt/liptrack
 COPY pyproject.toml README.md ./
+COPY liptrack ./liptrack
 COPY controller ./controller
 COPY simrobot ./simrobot
 COPY dashboard ./dashboard

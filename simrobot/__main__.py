@@ -2,6 +2,7 @@
 
 import sys
 
-from controller.cli import main
+from liptrack.cliargs import run_command
+from simrobot.cli import add_parser
 
-sys.exit(main(["sim", *sys.argv[1:]]))
+sys.exit(run_command([add_parser], ["sim", *sys.argv[1:]]))

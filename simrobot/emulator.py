@@ -14,12 +14,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from controller import wire
-from controller.config import SimConfig
-
-from . import constants as C
-from .model import load_model
-from .terrain import Terrain, parse_terrain
+from liptrack import wire
+from liptrack.config import SimConfig
+from liptrack.terrain_spec import Terrain, parse_terrain
+from simrobot import constants as C
+from simrobot.model import load_model
 
 
 class PhysicsError(RuntimeError):

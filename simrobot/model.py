@@ -8,8 +8,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from . import constants as C
-from .terrain import OUTSIDE_TILES_Z, Box, Terrain, boxes
+from liptrack.terrain_spec import Terrain
+from simrobot import constants as C
+from simrobot.terrain import OUTSIDE_TILES_Z, Box, boxes
 
 _TERRAIN_SCENE = """
 <mujoco model="hrp4c_like terrain scene">

@@ -25,12 +25,11 @@ import time
 
 import zenoh
 
-from controller import wire
-from controller.config import Config
-from controller.net import Latest, open_session
-
-from .emulator import Emulator, PhysicsError
-from .terrain import parse_terrain
+from liptrack import wire
+from liptrack.config import Config
+from liptrack.net import Latest, open_session
+from liptrack.terrain_spec import parse_terrain
+from simrobot.emulator import Emulator, PhysicsError
 
 log = logging.getLogger("simrobot")
 
@@ -72,7 +71,7 @@ class SimService:
         self._last_status = 0.0
         self._sensor_bytes = b""
         nf = cfg.sim.net_faults
-        from .faults import FaultyLink, NetFaults
+        from simrobot.faults import FaultyLink, NetFaults
 
         faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
         self.link = FaultyLink(faults, self.pub_sensors.put) if faults.active else None

@@ -1,6 +1,6 @@
-"""Terrain specs and their height maps (pure numpy, no MuJoCo).
+"""Terrain surfaces and their height maps (pure numpy, no MuJoCo).
 
-Spec strings (config ``sim.terrain``, ``--terrain``, the control queryable):
+The spec strings are parsed by :mod:`liptrack.terrain_spec`:
 
 * ``flat``: the floor plane z = 0.
 * ``slope:DEG``: flat up to ``slope_start_m`` along +x, then uphill along +x at
@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constants import FLOOR_GEOM
+from liptrack.terrain_spec import Terrain, parse_terrain  # noqa: F401 (re-exported for the emulator)
+from simrobot.constants import FLOOR_GEOM
 
 # Extent (m) and resolution of the terrain and of its height map: covers every built-in pattern.
 GROUND_X = (-2.0, 8.0)
@@ -31,49 +32,6 @@ TILE = 0.25  # side of a paving tile on rough terrain, m
 TILES_X = (-1.0, 6.0)  # extent of the paved area, m
 TILES_Y = (-2.0, 2.0)
 OUTSIDE_TILES_Z = -0.05  # the ground plane around the paved area, m
-
-
-@dataclass(frozen=True)
-class Terrain:
-    kind: str  # "flat", "slope", "rough"
-    slope_deg: float = 0.0
-    amplitude_m: float = 0.0
-    seed: int = 0
-
-    @property
-    def spec(self) -> str:
-        if self.kind == "flat":
-            return "flat"
-        if self.kind == "slope":
-            return f"slope:{self.slope_deg:g}"
-        return f"rough:{self.amplitude_m:g}:{self.seed}"
-
-
-def parse_terrain(spec: str) -> Terrain:
-    """Parse a terrain spec; raises ValueError with what is wrong."""
-    if not isinstance(spec, str):
-        raise ValueError(f"terrain must be a string, got {spec!r}")
-    parts = spec.strip().split(":")
-    kind = parts[0]
-    try:
-        if kind == "flat" and len(parts) == 1:
-            return Terrain("flat")
-        if kind == "slope" and len(parts) == 2:
-            deg = float(parts[1])
-            if not math.isfinite(deg) or abs(deg) > 20.0:
-                raise ValueError("slope must be within +-20 degrees")
-            return Terrain("slope", slope_deg=deg)
-        if kind == "rough" and len(parts) == 3:
-            amp = float(parts[1])
-            seed = int(parts[2])
-            if not math.isfinite(amp) or not 0.0 <= amp <= 0.05:
-                raise ValueError("rough amplitude must be in [0, 0.05] m")
-            return Terrain("rough", amplitude_m=amp, seed=seed)
-    except ValueError as e:
-        if "must" in str(e):
-            raise ValueError(f"{spec!r}: {e}") from None
-        raise ValueError(f"{spec!r}: bad number ({e})") from None
-    raise ValueError(f"{spec!r}: expected flat, slope:DEG or rough:AMPLITUDE_M:SEED")
 
 
 def grid() -> tuple[np.ndarray, np.ndarray]:

@@ -12,13 +12,13 @@ os.environ.setdefault("LIPTRACK_CACHE", os.path.join(os.path.dirname(__file__), 
 
 @pytest.fixture(scope="session")
 def kin():
-    from controller.kinematics import Kinematics
+    from controller.motion.kinematics import Kinematics
 
     return Kinematics()
 
 
 @pytest.fixture(scope="session")
 def patterns(kin):
-    from controller.pattern_io import builtin_cached
+    from controller.motion.pattern_io import builtin_cached
 
     return {n: builtin_cached(n, kin) for n in ("stand", "walk", "turn", "pavement")}

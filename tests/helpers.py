@@ -15,10 +15,10 @@ from typing import Any
 
 import zenoh
 
-from controller import wire
-from controller.config import NetworkConfig
-from controller.net import open_session
-from controller.run import free_port
+from liptrack import wire
+from liptrack.config import NetworkConfig
+from liptrack.lab.run import free_port
+from liptrack.net import open_session
 
 
 class Net:

@@ -129,7 +129,7 @@ JOINTS: dict[str, J] = {
 }
 
 # Joint order, for the record; simrobot/controller read it from the model and
-# controller/wire.py checks it is the same.
+# liptrack/wire.py checks it is the same.
 LEG_JOINTS = ["hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll"]
 ARM_JOINTS = [
     "shoulder_pitch",

@@ -1,0 +1,168 @@
+"""Pelvis attitude estimation from the IMU: an error-state Kalman filter.
+
+The servo layer of the paper (Section II-C) estimates the body posture from
+rate gyros and G-sensors with a Kalman filter. This one estimates the
+rotation pelvis-to-world R and the gyro bias b:
+
+* predict with the gyro: R <- R exp([w - b]x dt);
+* correct with the accelerometer's direction, which at rest is the "up"
+  vector in the pelvis frame, R^T e_z. At rest (the caller knows: the
+  walking pattern is standing still) it is trusted (``accel_dir_noise_rest``),
+  which also calibrates the gyro bias; in motion the body's own accelerations
+  make it a poor "up" and it is trusted little (``accel_dir_noise``), more so
+  when | |a| - g | is large; an expected linear acceleration (world frame) can
+  be given and is subtracted.
+
+Roll and pitch are observable; yaw is not (it follows the gyro and drifts
+with the z bias), which the controller tolerates: it only uses yaw relative to
+the feet, through the kinematics.
+
+Error state: [dtheta (pelvis frame, rad), db (rad/s)], R_true = R exp([dtheta]x).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from liptrack.maths.rotations import exp_so3, inv3, rpy, rpy_of, skew
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class AttitudeParams:
+    gyro_noise: float = 1e-3
+    """Gyro angle random walk, rad/sqrt(s) (noise density of the rate)."""
+    bias_walk: float = 2e-5
+    """Gyro bias random walk, rad/s per sqrt(s)."""
+    accel_dir_noise: float = 1.0
+    """Std of the accelerometer's direction in motion, rad (walking
+    accelerations count as noise here)."""
+    accel_dir_noise_rest: float = 0.1
+    """Std of the accelerometer's direction at rest, rad."""
+    accel_dyn_gain: float = 4.0
+    """Extra direction std per unit of | |a|/g - 1 |, rad."""
+    init_angle_std: float = 0.05
+    init_bias_std: float = 0.01
+
+
+@dataclass(frozen=True)
+class AttitudeState:
+    rot: np.ndarray
+    """Pelvis-to-world rotation estimate (3x3)."""
+    bias: np.ndarray
+    """Gyro bias estimate (3,), rad/s."""
+    cov: np.ndarray
+    """Error covariance (6x6)."""
+
+    def rpy(self) -> tuple[float, float, float]:
+        return rpy_of(self.rot)
+
+
+def attitude_init(accel: np.ndarray, params: AttitudeParams, yaw: float = 0.0) -> AttitudeState:
+    """Initial estimate from one accelerometer reading (roll, pitch from gravity)."""
+    a = np.asarray(accel, dtype=float)
+    n = np.linalg.norm(a)
+    if not 0.7 * G < n < 1.3 * G:
+        roll = pitch = 0.0  # not at rest (e.g. free fall): start level, the filter converges
+    else:
+        roll = math.atan2(a[1], a[2])
+        pitch = math.atan2(-a[0], math.hypot(a[1], a[2]))
+    # yaw is a free choice here: give it no uncertainty to absorb corrections
+    P = np.diag([params.init_angle_std**2] * 2 + [1e-8] + [params.init_bias_std**2] * 3)
+    return AttitudeState(rpy(roll, pitch, yaw), np.zeros(3), P)
+
+
+def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: AttitudeParams) -> AttitudeState:
+    """Propagate over ``dt`` s with the gyro reading (rad/s, pelvis frame).
+
+    F = [[dR^T, -I dt], [0, I]], P <- F P F^T + Q, written out by blocks.
+    """
+    w = np.asarray(gyro, dtype=float) - state.bias
+    dR = exp_so3(w * dt)
+    R = state.rot @ dR
+    P = state.cov
+    A = dR.T
+    P11, P12, P22 = P[:3, :3], P[:3, 3:], P[3:, 3:]
+    T1 = A @ P11 - dt * P12.T  # rows of F for the angle block times P
+    T2 = A @ P12 - dt * P22
+    Pn = np.empty((6, 6))
+    Pn[:3, :3] = T1 @ A.T - dt * T2
+    Pn[:3, 3:] = T2
+    Pn[3:, :3] = T2.T
+    Pn[3:, 3:] = P22
+    qa = params.gyro_noise**2 * dt
+    qb = params.bias_walk**2 * dt
+    for i in range(3):
+        Pn[i, i] += qa
+        Pn[3 + i, 3 + i] += qb
+    return AttitudeState(R, state.bias, Pn)
+
+
+def attitude_update(
+    state: AttitudeState,
+    accel: np.ndarray,
+    params: AttitudeParams,
+    lin_acc_world: np.ndarray | None = None,
+    at_rest: bool = False,
+) -> AttitudeState:
+    """Correct with the accelerometer (specific force, m/s^2, pelvis frame).
+
+    ``lin_acc_world``: the pelvis' expected linear acceleration (m/s^2) if known;
+    ``at_rest``: the body is known to be still (trust the accelerometer).
+    H = [[h]x, 0] with h = R^T up, the predicted direction of the reading.
+    """
+    a = np.asarray(accel, dtype=float)
+    na = math.sqrt(float(a @ a))
+    if na < 0.2 * G or na > 3.0 * G:
+        return state  # free fall or a hard impact: no information on "up"
+    ux, uy, uz = 0.0, 0.0, G
+    if lin_acc_world is not None:
+        ux += float(lin_acc_world[0])
+        uy += float(lin_acc_world[1])
+        uz += float(lin_acc_world[2])
+    nu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    R = state.rot
+    h = R.T @ np.array([ux / nu, uy / nu, uz / nu])
+    y = a / na
+    Sk = skew(h)
+    base = params.accel_dir_noise_rest if at_rest else params.accel_dir_noise
+    sigma = base + params.accel_dyn_gain * abs(na / G - 1.0)
+    P = state.cov
+    PHt = P[:, :3] @ Sk.T  # (6, 3) = P H^T
+    S = Sk @ PHt[:3]
+    s2 = sigma * sigma
+    S[0, 0] += s2
+    S[1, 1] += s2
+    S[2, 2] += s2
+    K = PHt @ inv3(S)
+    dx = K @ (y - h)
+    R_new = _orthonormalize(R @ exp_so3(dx[:3]))
+    Pn = P - K @ PHt.T  # (I - K H) P
+    Pn = 0.5 * (Pn + Pn.T)
+    return AttitudeState(R_new, state.bias + dx[3:], Pn)
+
+
+def _orthonormalize(R: np.ndarray) -> np.ndarray:
+    """Nearest rotation to an almost-orthonormal R (one Gram-Schmidt pass)."""
+    x = R[:, 0] / math.sqrt(R[0, 0] ** 2 + R[1, 0] ** 2 + R[2, 0] ** 2)
+    y = R[:, 1] - (x @ R[:, 1]) * x
+    y = y / math.sqrt(y @ y)
+    z = np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
+    return np.column_stack((x, y, z))
+
+
+def attitude_step(
+    state: AttitudeState,
+    gyro: np.ndarray,
+    accel: np.ndarray,
+    dt: float,
+    params: AttitudeParams,
+    lin_acc_world: np.ndarray | None = None,
+    at_rest: bool = False,
+) -> AttitudeState:
+    """Predict then correct: one control tick."""
+    return attitude_update(attitude_predict(state, gyro, dt, params), accel, params, lin_acc_world, at_rest)

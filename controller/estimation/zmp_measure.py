@@ -1,0 +1,77 @@
+"""Measured foot wrenches and ZMP from the two ankle force/torque sensors.
+
+A sensor sits between the ankle and the sole, so it also carries the sole's
+weight; :func:`sole_wrench` removes it and moves the wrench to the foot point
+(the sole point below the ankle). :func:`zmp_of_wrenches` combines both feet
+into the ZMP on the ground plane (the ZMP is where the resultant ground
+reaction has no horizontal moment).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from liptrack.maths.rotations import cross3
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class FootSensorGeometry:
+    """Where the F/T sensor is relative to the sole, in the sensor frame (m, kg)."""
+
+    sole_mass: float = 0.45
+    sole_com: tuple[float, float, float] = (0.02, 0.0, -0.03)
+    """CoM of the part below the sensor."""
+    sole_point: tuple[float, float, float] = (0.0, 0.0, -0.04)
+    """The foot point (sole bottom, below the ankle)."""
+
+
+def sole_wrench(
+    ft: np.ndarray, rot_sensor_to_world: np.ndarray, geom: FootSensorGeometry, g: float = G
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ground reaction on the sole, in the sensor (= sole) frame, about the foot point.
+
+    ``ft``: [fx, fy, fz, tx, ty, tz], the wrench on the ankle by the sole (N, N m)
+    about the sensor origin, sensor frame (the wire's convention). The sole is
+    assumed static (its acceleration is neglected).
+    Returns (force (3,), torque (3,)).
+    """
+    f_s = np.asarray(ft[:3], dtype=float)
+    t_s = np.asarray(ft[3:6], dtype=float)
+    w_sole = rot_sensor_to_world.T @ np.array([0.0, 0.0, -geom.sole_mass * g])  # sole weight, sensor frame
+    f_g = f_s - w_sole
+    c = np.asarray(geom.sole_com)
+    o = np.asarray(geom.sole_point)
+    t_about_sensor = t_s - cross3(c, w_sole)
+    t_about_point = t_about_sensor - cross3(o, f_g)
+    return f_g, t_about_point
+
+
+def zmp_of_wrenches(
+    points: list[np.ndarray],
+    forces: list[np.ndarray],
+    torques: list[np.ndarray],
+    fz_min: float = 10.0,
+) -> tuple[np.ndarray | None, float]:
+    """ZMP (x, y) on the plane z = 0 of the frame the inputs are in, and the total
+    vertical force (N). Each foot i: reaction ``forces[i]`` and ``torques[i]``
+    about ``points[i]``. Returns (None, fz) if fz < fz_min (no reliable contact)."""
+    F = np.zeros(3)
+    T = np.zeros(3)
+    for p, f, t in zip(points, forces, torques):
+        F += f
+        T += cross3(p, f) + t
+    if F[2] < fz_min:
+        return None, float(F[2])
+    return np.array([-T[1] / F[2], T[0] / F[2]]), float(F[2])
+
+
+def foot_cop(force: np.ndarray, torque: np.ndarray, fz_min: float = 10.0) -> np.ndarray | None:
+    """Centre of pressure (x, y) of one foot in its own frame (torque about the
+    foot point on the sole plane), or None without contact."""
+    if force[2] < fz_min:
+        return None
+    return np.array([-torque[1] / force[2], torque[0] / force[2]])

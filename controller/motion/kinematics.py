@@ -1,0 +1,299 @@
+"""Robot kinematics with Pinocchio: the frames of Fig. 4, the CoM, and inverse kinematics.
+
+The model is loaded from the same MJCF file as the emulator (free-flyer root),
+so the two cannot disagree. The frames (Fig. 4):
+
+* ``p_r, rot_r`` / ``p_l, rot_l``: right/left foot frame = the sole site
+  (on the sole's bottom, below the ankle), sole-to-world rotation;
+* ``p_b, rot_b``: pelvis (body) link;
+* ``rot_c``: chest link orientation (its position is not used, as in the paper).
+
+Pinocchio stores the free-flyer quaternion as [x, y, z, w]; this module hides
+that. Joint vectors are in the wire's JOINT_NAMES order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from liptrack import wire
+from liptrack.maths.rotations import matrix_to_quat, rot_x, rot_y
+
+ROBOT_XML = Path(__file__).resolve().parents[2] / "simrobot" / "models" / "hrp4c_like" / "robot.xml"
+
+LEG_R = slice(0, 6)
+LEG_L = slice(6, 12)
+WAIST = slice(12, 15)
+IK_JOINTS = np.arange(15)  # legs and waist: what the IK solves for
+
+
+@dataclass
+class Frames:
+    """The paper's frames (Fig. 4) in one parent frame; positions m."""
+
+    p_r: np.ndarray
+    rot_r: np.ndarray
+    p_l: np.ndarray
+    rot_l: np.ndarray
+    p_b: np.ndarray
+    rot_b: np.ndarray
+    rot_c: np.ndarray
+    com: np.ndarray | None = None
+
+    def copy(self) -> Frames:
+        return Frames(
+            self.p_r.copy(),
+            self.rot_r.copy(),
+            self.p_l.copy(),
+            self.rot_l.copy(),
+            self.p_b.copy(),
+            self.rot_b.copy(),
+            self.rot_c.copy(),
+            None if self.com is None else self.com.copy(),
+        )
+
+
+@dataclass
+class IkResult:
+    joints: np.ndarray
+    """Joint angles (29,), rad."""
+    error: float
+    """Final task error norm (m and rad mixed)."""
+    iterations: int
+    converged: bool
+    clamped: bool
+    """A joint limit was active."""
+
+
+def quat_xyzw(rot: np.ndarray) -> np.ndarray:
+    """Pinocchio's free-flyer quaternion order [x, y, z, w] of a rotation matrix.
+
+    Not ``pin.Quaternion(R).coeffs()``: in pin 4.1 (eigenpy 3.13) that constructor leaks 80
+    bytes of native memory per call (seen as the controller's steady memory
+    growth in the one-hour soak, issue 10; ``tests/test_kinematics.py`` checks)."""
+    w, x, y, z = matrix_to_quat(np.asarray(rot))
+    return np.array([x, y, z, w])
+
+
+class Kinematics:
+    """Forward and inverse kinematics of the robot (one instance per thread)."""
+
+    def __init__(self, mjcf: str | Path = ROBOT_XML) -> None:
+        self.model = pin.buildModelFromMJCF(str(mjcf))
+        self.data = self.model.createData()
+        m = self.model
+        self.nq, self.nv = m.nq, m.nv
+        self.qidx = np.array([m.joints[m.getJointId(n)].idx_q for n in wire.JOINT_NAMES])
+        self.vidx = np.array([m.joints[m.getJointId(n)].idx_v for n in wire.JOINT_NAMES])
+        self.f_r = m.getFrameId("r_sole")
+        self.f_l = m.getFrameId("l_sole")
+        self.f_ft_r = m.getFrameId("r_ft")
+        self.f_ft_l = m.getFrameId("l_ft")
+        self.f_b = m.getFrameId("pelvis", pin.FrameType.BODY)
+        self.f_c = m.getFrameId("chest", pin.FrameType.BODY)
+        self.f_imu = m.getFrameId("imu")
+        self.mass = float(pin.computeTotalMass(m))
+        self.lower = m.lowerPositionLimit[self.qidx].copy()
+        self.upper = m.upperPositionLimit[self.qidx].copy()
+        q = self.configuration(np.zeros(wire.NUM_JOINTS))
+        pin.framesForwardKinematics(m, self.data, q)
+        hr = self.data.oMi[m.getJointId("r_hip_roll")].translation
+        hl = self.data.oMi[m.getJointId("l_hip_roll")].translation
+        self.hip_distance = float(np.linalg.norm(hl - hr))
+        """w of eq. (21): distance between the hip joints, m."""
+        self._q = pin.neutral(m)
+        self._ik_cols = self.vidx[IK_JOINTS]
+
+    # ------------------------------------------------------------------ FK
+    def configuration(
+        self, joints: np.ndarray, p_b: np.ndarray | None = None, rot_b: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Pinocchio configuration from joint angles and a pelvis pose."""
+        q = pin.neutral(self.model)
+        if p_b is not None:
+            q[0:3] = p_b
+        if rot_b is not None:
+            q[3:7] = quat_xyzw(rot_b)
+        q[self.qidx] = joints
+        return q
+
+    def frames(self, q: np.ndarray, with_com: bool = True) -> Frames:
+        """Fig. 4 frames (and the CoM) for configuration ``q``, world frame."""
+        m, d = self.model, self.data
+        if with_com:
+            pin.centerOfMass(m, d, q, False)
+        pin.framesForwardKinematics(m, d, q)
+        of = d.oMf
+        return Frames(
+            of[self.f_r].translation.copy(),
+            of[self.f_r].rotation.copy(),
+            of[self.f_l].translation.copy(),
+            of[self.f_l].rotation.copy(),
+            of[self.f_b].translation.copy(),
+            of[self.f_b].rotation.copy(),
+            of[self.f_c].rotation.copy(),
+            d.com[0].copy() if with_com else None,
+        )
+
+    def frame_placement(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
+        """(position, rotation) of a frame after the last :meth:`frames` call."""
+        M = self.data.oMf[fid]
+        return M.translation.copy(), M.rotation.copy()
+
+    def com(self, q: np.ndarray) -> np.ndarray:
+        return pin.centerOfMass(self.model, self.data, q, False).copy()
+
+    # ------------------------------------------------------------------ IK
+    def ik(
+        self,
+        target: Frames,
+        joints_init: np.ndarray,
+        max_iters: int = 6,
+        tol: float = 1e-6,
+        damping: float = 1e-4,
+    ) -> IkResult:
+        """Joint angles realising the target frames (feet, pelvis, chest).
+
+        The pelvis is placed at its target pose; each leg (6 joints) and the
+        waist (3 joints) are solved in closed form (:meth:`ik_analytic`); if a
+        joint limit clipped the solution, damped least squares
+        (:meth:`ik_numeric`) refines it from there, within the limits. The other
+        joints keep their ``joints_init`` values.
+        """
+        joints, clamped = self.ik_analytic(target, joints_init)
+        if not clamped:
+            return IkResult(joints, 0.0, 0, True, False)
+        res = self.ik_numeric(target, joints, max_iters=max_iters, tol=tol, damping=damping)
+        res.clamped = True
+        return res
+
+    def _leg_geometry(self) -> None:
+        m = self.model
+        d = m.createData()
+        q = pin.neutral(m)
+        pin.framesForwardKinematics(m, d, q)
+        B = d.oMf[self.f_b]
+        self._hip = {}
+        self._ankle_to_sole = {}
+        for side, fid in (("r", self.f_r), ("l", self.f_l)):
+            hip = d.oMi[m.getJointId(f"{side}_hip_roll")].translation
+            knee = d.oMi[m.getJointId(f"{side}_knee")].translation
+            ankle = d.oMi[m.getJointId(f"{side}_ankle_roll")].translation
+            self._hip[side] = B.rotation.T @ (hip - B.translation)
+            self._thigh = float(np.linalg.norm(knee - hip))
+            self._shank = float(np.linalg.norm(ankle - knee))
+            S = d.oMf[fid]
+            self._ankle_to_sole[side] = S.rotation.T @ (ankle - S.translation)
+
+    def ik_analytic(self, target: Frames, joints_init: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Closed-form IK of both legs (hip yaw-roll-pitch, knee, ankle pitch-roll,
+        intersecting hip and ankle axes, as in Kajita's textbook) and of the
+        waist (yaw-pitch-roll from the chest's orientation relative to the
+        pelvis). Returns (joints, clamped): joint limits are enforced by
+        clipping, and ``clamped`` says whether a joint limit or the leg's
+        reach was active. A foot out
+        of reach gives the stretched leg pointing at it (the knee at its limit),
+        never a NaN.
+        """
+        if not hasattr(self, "_hip"):
+            self._leg_geometry()
+        joints = np.array(joints_init, dtype=float)
+        Rb, pb = target.rot_b, target.p_b
+        A, Bl = self._thigh, self._shank
+        out_of_reach = False
+        for side, sl, ps, Rf in (("r", LEG_R, target.p_r, target.rot_r), ("l", LEG_L, target.p_l, target.rot_l)):
+            hip = pb + Rb @ self._hip[side]
+            ankle = ps + Rf @ self._ankle_to_sole[side]
+            r = Rf.T @ (hip - ankle)
+            C = float(np.sqrt(r @ r))
+            cmax = (A + Bl) * (1.0 - 1e-9)
+            cmin = abs(A - Bl) + 1e-6
+            if not cmin <= C <= cmax:
+                out_of_reach = True
+                C = min(max(C, cmin), cmax)
+            c5 = (A * A + Bl * Bl - C * C) / (2.0 * A * Bl)
+            knee = math.pi - math.acos(min(1.0, max(-1.0, c5)))
+            alpha = math.asin(min(1.0, max(-1.0, A * math.sin(math.pi - knee) / C)))
+            ankle_roll = math.atan2(r[1], r[2])
+            ankle_pitch = -math.atan2(r[0], math.copysign(1.0, r[2]) * math.hypot(r[1], r[2])) - alpha
+            R = Rb.T @ Rf @ rot_x(-ankle_roll) @ rot_y(-(knee + ankle_pitch))
+            hip_yaw = math.atan2(-R[0, 1], R[1, 1])
+            cz, sz = math.cos(hip_yaw), math.sin(hip_yaw)
+            hip_roll = math.atan2(R[2, 1], -R[0, 1] * sz + R[1, 1] * cz)
+            hip_pitch = math.atan2(-R[2, 0], R[2, 2])
+            joints[sl] = (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
+        Rw = Rb.T @ target.rot_c  # = Rz(yaw) Ry(pitch) Rx(roll)
+        pitch = math.atan2(-Rw[2, 0], math.hypot(Rw[2, 1], Rw[2, 2]))
+        joints[WAIST] = (math.atan2(Rw[1, 0], Rw[0, 0]), pitch, math.atan2(Rw[2, 1], Rw[2, 2]))
+        lo, hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
+        sub = joints[IK_JOINTS]
+        clamped = bool(np.any(sub < lo - 1e-12) or np.any(sub > hi + 1e-12))
+        if clamped:
+            joints[IK_JOINTS] = np.clip(sub, lo, hi)
+        return joints, clamped or out_of_reach
+
+    def ik_numeric(
+        self,
+        target: Frames,
+        joints_init: np.ndarray,
+        max_iters: int = 6,
+        tol: float = 1e-6,
+        damping: float = 1e-4,
+    ) -> IkResult:
+        """Joint angles realising the target frames (feet, pelvis, chest).
+
+        The pelvis is placed at its target pose and the legs and the waist (15
+        joints) are solved by damped least squares on the feet's 6-D poses and
+        the chest's orientation, warm-started from ``joints_init`` (the previous
+        tick's solution); the other joints keep their ``joints_init`` values.
+        Joint limits are enforced by projection after every step. Damping keeps
+        the steps bounded near the stretched knee, where an unreachable foot
+        target ends at the nearest reachable pose instead of diverging.
+        """
+        m, d = self.model, self.data
+        q = self._q
+        q[0:3] = target.p_b
+        q[3:7] = quat_xyzw(target.rot_b)
+        joints = np.array(joints_init, dtype=float)
+        np.clip(joints, self.lower, self.upper, out=joints)
+        e = np.empty(15)
+        J = np.empty((15, 15))
+        cols = self._ik_cols
+        err = np.inf
+        clamped = False
+        it = 0
+        for it in range(1, max_iters + 1):
+            q[self.qidx] = joints
+            pin.computeJointJacobians(m, d, q)
+            pin.updateFramePlacements(m, d)
+            Mr, Ml, Mc = d.oMf[self.f_r], d.oMf[self.f_l], d.oMf[self.f_c]
+            e[0:3] = target.p_r - Mr.translation
+            e[3:6] = pin.log3(target.rot_r @ Mr.rotation.T)
+            e[6:9] = target.p_l - Ml.translation
+            e[9:12] = pin.log3(target.rot_l @ Ml.rotation.T)
+            e[12:15] = pin.log3(target.rot_c @ Mc.rotation.T)
+            err = float(np.linalg.norm(e))
+            if err < tol:
+                it -= 1
+                break
+            lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            J[0:6] = pin.getFrameJacobian(m, d, self.f_r, lwa)[:, cols]
+            J[6:12] = pin.getFrameJacobian(m, d, self.f_l, lwa)[:, cols]
+            J[12:15] = pin.getFrameJacobian(m, d, self.f_c, lwa)[3:6, cols]
+            JJt = J @ J.T
+            JJt[np.diag_indices(15)] += damping
+            dq = J.T @ np.linalg.solve(JJt, e)
+            step = float(np.max(np.abs(dq)))
+            if step > 0.3:
+                dq *= 0.3 / step
+            joints[IK_JOINTS] += dq
+            lo, hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
+            if np.any(joints[IK_JOINTS] < lo) or np.any(joints[IK_JOINTS] > hi):
+                clamped = True
+                np.clip(joints, self.lower, self.upper, out=joints)
+        return IkResult(joints, err, it, err < max(tol, 1e-4), clamped)

@@ -1,0 +1,86 @@
+"""Foot torque control, eqs. (14)-(17): tilt each foot's reference to realise
+its target torque.
+
+    R_i^d* = R_i^d R_rpy(dphi_i, dtheta_i, 0)      (i = R, L)      (15)
+    dphi_i   := damping(tau_ix^d*, tau_ix)                          (16)
+    dtheta_i := damping(tau_iy^d*, tau_iy)                          (17)
+
+Torques here are in the foot's own frame (x forward along the sole, y left),
+about the foot point (the sole point below the ankle). The paper's torques in
+(14)-(17) are those the foot exerts on the floor: turning a foot by +dphi about
+its x axis unloads its +y edge, which *raises* that torque. liptrack carries
+ground *reaction* torques (the opposite sign), so this module negates both the
+target and the measurement before eq. (14); the behaviour is the paper's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.posture_force.damping import damping_step
+from liptrack.maths.rotations import rpy
+
+
+@dataclass(frozen=True)
+class FootTorqueParams:
+    """Damping gains D (N m per rad/s) and time constants T (s) per foot and axis.
+
+    The order of each pair is (roll axis x, pitch axis y).
+    """
+
+    d_r: tuple[float, float] = (120.0, 120.0)
+    t_r: tuple[float, float] = (0.1, 0.1)
+    d_l: tuple[float, float] = (120.0, 120.0)
+    t_l: tuple[float, float] = (0.1, 0.1)
+    limit_rad: float = 0.25
+    """Safety clamp on each foot tilt modification, rad."""
+    t_standing: float | None = None
+    """T for a foot standing on the ground while the pattern stands still, s
+    (None: always the feet's own T)."""
+
+
+@dataclass(frozen=True)
+class FootTorqueState:
+    """Foot tilt modifications (dphi, dtheta) per foot, rad."""
+
+    r: tuple[float, float] = (0.0, 0.0)
+    l: tuple[float, float] = (0.0, 0.0)
+
+
+def foot_torque_step(
+    state: FootTorqueState,
+    tau_ref_r: np.ndarray,
+    tau_meas_r: np.ndarray,
+    tau_ref_l: np.ndarray,
+    tau_meas_l: np.ndarray,
+    params: FootTorqueParams,
+    dt: float,
+    standing: tuple[bool, bool] = (False, False),
+) -> FootTorqueState:
+    """Eqs. (16)-(17) for both feet over ``dt`` s.
+
+    ``standing``: (right, left) standing on the ground while the pattern stands
+    still; such a foot uses ``params.t_standing`` as its T when that is set.
+
+    ``tau_*``: reaction torques (x, y[, z]) in each foot's frame, N m. For a
+    foot in the air pass the reference equal to the measurement (zero error)
+    so its modification returns to neutral with time constant T.
+    """
+    lim = params.limit_rad
+    out = []
+    tc = params.t_standing
+    for st, tr, tm, D, T in (
+        (state.r, tau_ref_r, tau_meas_r, params.d_r, (tc, tc) if tc and standing[0] else params.t_r),
+        (state.l, tau_ref_l, tau_meas_l, params.d_l, (tc, tc) if tc and standing[1] else params.t_l),
+    ):
+        # floor-torque convention of the paper: negate the reaction torques
+        new = damping_step(np.asarray(st), -np.asarray(tr[:2]), -np.asarray(tm[:2]), np.asarray(D), np.asarray(T), dt)
+        out.append((float(np.clip(new[0], -lim, lim)), float(np.clip(new[1], -lim, lim))))
+    return FootTorqueState(r=out[0], l=out[1])
+
+
+def modified_foot_rotation(rot_foot_ref_to_world: np.ndarray, dphi: float, dtheta: float) -> np.ndarray:
+    """Eq. (15): R_i^d* = R_i^d R_rpy(dphi_i, dtheta_i, 0)."""
+    return rot_foot_ref_to_world @ rpy(dphi, dtheta, 0.0)

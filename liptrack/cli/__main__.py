@@ -1,0 +1,7 @@
+"""``python -m liptrack.cli``: the same as the ``liptrack`` command."""
+
+import sys
+
+from liptrack.cli import main
+
+sys.exit(main())

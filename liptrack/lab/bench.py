@@ -1,0 +1,253 @@
+"""``liptrack bench``: the measurements, side by side in one run (issue 8).
+
+Figures (name, value, unit):
+
+* controller compute per tick, p50/p99, split by layer (estimation, kinematics,
+  CoM/ZMP layer, posture/force layer, IK), replaying recorded inputs;
+* emulator cost per tick (physics, sensors, truth) and MuJoCo stepping alone;
+* the closed loop in lockstep over Zenoh: ticks per second, realtime factor, and
+  its ratio to MuJoCo stepping alone;
+* realtime: tick period jitter and sensor-to-command latency at a subscriber,
+  late ticks, over a configurable time; then the same with the recorder and the
+  dashboard running.
+
+Benchmarks never fail on timing; they report.
+"""
+
+from __future__ import annotations
+
+import gc
+import tempfile
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from liptrack import wire
+from liptrack.config import Config
+
+LAYERS = ("t_estimation", "t_kinematics", "t_com_zmp", "t_posture_force", "t_ik", "t_total")
+
+
+def _pct(a: list[float] | np.ndarray, q: float) -> float:
+    return float(np.percentile(np.asarray(a), q)) if len(a) else float("nan")
+
+
+def controller_compute(seconds: float = 10.0) -> dict[str, Any]:
+    """Compute per tick by layer: record a closed loop in-process, replay its inputs."""
+    from controller.daemon import Core
+    from simrobot.emulator import Emulator
+
+    cfg = Config()
+    cfg = replace(cfg, controller=replace(cfg.controller, autostart="walk"))
+    core = Core(cfg)
+    emu = Emulator(cfg.sim)
+    rec = []
+    walk_tick = None
+    n_walk = int(seconds / 0.005)
+    # until it has walked for ``seconds``: the walk starts once its pattern is
+    # loaded or generated in the background, which takes a while on a busy machine
+    for _ in range(int((seconds + 120.0) / 0.005)):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        rec.append(s)
+        if walk_tick is None and core.state == "walking":
+            walk_tick = s.tick
+        if walk_tick is not None and s.tick - walk_tick >= n_walk:
+            break
+    if walk_tick is None:
+        raise RuntimeError(f"controller compute: the walk did not start (state {core.state}: {core.reason})")
+    # replay the same inputs; the same pattern starts at the same tick (the
+    # daemon loads patterns in the background, so its start time varies)
+    core2 = Core(replace(cfg, controller=replace(cfg.controller, autostart="")), core.kin)
+    times: dict[str, list[float]] = {k: [] for k in LAYERS}
+    step_times = []
+    gc.collect()
+    for s in rec:
+        if walk_tick is not None and s.tick == walk_tick - 1 and core.pattern is not None:
+            core2.queued = ("file", core.pattern)
+        core2.last_tick = s.tick
+        t0 = time.perf_counter()
+        core2.step(s)
+        step_times.append(time.perf_counter() - t0)
+        if core2.state == "walking":
+            for k in LAYERS:
+                times[k].append(core2.stab.log[k])
+    out: dict[str, Any] = {"ticks": len(rec), "walking_ticks": len(times["t_total"]), "budget_ms": 5.0}
+    for k in LAYERS:
+        name = k[2:]
+        out[f"{name}_p50_ms"] = _pct(times[k], 50) * 1e3
+        out[f"{name}_p99_ms"] = _pct(times[k], 99) * 1e3
+    out["step_p50_ms"] = _pct(step_times, 50) * 1e3
+    out["step_p99_ms"] = _pct(step_times, 99) * 1e3
+    out["p99_fraction_of_budget"] = out["step_p99_ms"] / 5.0
+    return out
+
+
+def emulator_cost(ticks: int = 2000) -> dict[str, Any]:
+    from liptrack.config import SimConfig
+    from simrobot.emulator import Emulator
+
+    emu = Emulator(SimConfig())
+    q0 = np.array(emu.sensors().q)
+    phys, sens, truth = [], [], []
+    for _ in range(ticks):
+        emu.set_command(q0)
+        t0 = time.perf_counter()
+        emu.step()
+        t1 = time.perf_counter()
+        wire.encode(emu.sensors())
+        t2 = time.perf_counter()
+        wire.encode(emu.truth())
+        t3 = time.perf_counter()
+        phys.append(t1 - t0)
+        sens.append(t2 - t1)
+        truth.append(t3 - t2)
+    m, d = emu.model, emu.data
+    t0 = time.perf_counter()
+    for _ in range(ticks * emu.substeps):
+        mujoco.mj_step(m, d)
+    alone = (time.perf_counter() - t0) / ticks
+    return {
+        "physics_per_tick_p50_ms": _pct(phys, 50) * 1e3,
+        "sensors_encode_p50_ms": _pct(sens, 50) * 1e3,
+        "truth_encode_p50_ms": _pct(truth, 50) * 1e3,
+        "emulator_tick_p50_ms": (_pct(phys, 50) + _pct(sens, 50) + _pct(truth, 50)) * 1e3,
+        "mujoco_alone_per_tick_ms": alone * 1e3,
+        "substeps": emu.substeps,
+        "mujoco_alone_ticks_per_s": 1.0 / alone,
+        "mujoco_alone_realtime_factor": 0.005 / alone,
+    }
+
+
+def lockstep_loop(steps: int = 4) -> dict[str, Any]:
+    from liptrack.lab.run import RunOptions, run_scenario
+
+    r = run_scenario(RunOptions(scenario="walk", overrides={"steps": steps}))
+    loop_ticks_per_s = r.realtime_factor / 0.005
+    return {
+        "ticks": r.ticks,
+        "ticks_per_s": loop_ticks_per_s,
+        "realtime_factor": r.realtime_factor,
+        "fell": r.fell,
+        "ok": r.ok,
+        "error": r.error,
+        "controller_compute_p50_ms": r.compute_p50_ms,
+        "controller_compute_p99_ms": r.compute_p99_ms,
+    }
+
+
+def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashboard: bool = False) -> dict[str, Any]:
+    """Sim and controller in realtime; a subscriber measures period jitter and
+    sensor-to-command latency."""
+    from liptrack.lab.run import _spawn, _wait_keys, free_port, stop_procs
+    from liptrack.net import open_session
+
+    robot = f"bench{int(time.time() * 1000) % 100000}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    keys = wire.Keys(robot)
+    common = ["--robot", robot, "--endpoint", endpoint, "-q"]
+    procs = []
+    sens_t: dict[int, float] = {}
+    cmd_t: dict[int, float] = {}
+    lock = threading.Lock()
+    tmp = tempfile.mkdtemp(prefix="liptrack-bench-")
+    from liptrack.config import NetworkConfig
+
+    with open_session(NetworkConfig(robot=robot, endpoint=endpoint)) as s:
+
+        def stamp(times: dict[int, float], msg_type: Any) -> Any:
+            """A callback noting when each tick's first message of ``msg_type`` arrived."""
+
+            def on_sample(sample: Any) -> None:
+                now = time.perf_counter()
+                try:
+                    tick = wire.decode(sample.payload.to_bytes(), msg_type).tick
+                except wire.WireError:
+                    return
+                with lock:
+                    times.setdefault(tick, now)
+
+            return on_sample
+
+        subs = [
+            s.declare_subscriber(keys.sensors, stamp(sens_t, wire.Sensors)),
+            s.declare_subscriber(keys.command, stamp(cmd_t, wire.Command)),
+        ]
+        try:
+            if with_recorder:
+                from liptrack.session.recorder_proc import spawn_recorder
+
+                procs.append(spawn_recorder(robot, endpoint, str(Path(tmp) / "bench.mcap")))
+            procs.append(_spawn(["simrobot", *common, "--mode", "realtime"], True))
+            procs.append(_spawn(["controller", *common, "--mode", "realtime"], True))
+            if with_dashboard:
+                procs.append(_spawn(["dashboard", *common, "--port", str(free_port())], True))
+            _wait_keys(s, {keys.alive_sim, keys.alive_ctrl}, procs, 60.0, keys)
+            time.sleep(3.0)  # calibration and ramp
+            with lock:
+                sens_t.clear()
+                cmd_t.clear()
+            st0 = _sim_status(s, keys)
+            time.sleep(seconds)
+            st1 = _sim_status(s, keys)
+        finally:
+            for sub in subs:
+                sub.undeclare()
+            stop_procs(procs)
+    ticks = sorted(sens_t)
+    arr = np.array([sens_t[k] for k in ticks])
+    period = np.diff(arr) * 1e3 if len(arr) > 1 else np.array([])
+    lat = np.array([(cmd_t[k] - sens_t[k]) * 1e3 for k in ticks if k in cmd_t])
+    late = (st1.late_commands - st0.late_commands) if (st0 and st1) else None
+    n_ticks = (st1.ticks_total - st0.ticks_total) if (st0 and st1) else len(ticks)
+    return {
+        "seconds": seconds,
+        "ticks": int(n_ticks),
+        "period_p50_ms": _pct(period, 50),
+        "period_p99_ms": _pct(period, 99),
+        "jitter_p50_ms": _pct(np.abs(period - 5.0), 50),
+        "jitter_p99_ms": _pct(np.abs(period - 5.0), 99),
+        "latency_p50_ms": _pct(lat, 50),
+        "latency_p99_ms": _pct(lat, 99),
+        "late_ticks": late,
+        "late_fraction": (late / n_ticks) if late is not None and n_ticks else None,
+        "recorder": with_recorder,
+        "dashboard": with_dashboard,
+    }
+
+
+def _sim_status(s: Any, keys: wire.Keys) -> wire.SimStatus | None:
+    for r in s.get(keys.sim_control, payload=wire.encode(wire.SimControlRequest(op="status")), timeout=5.0):
+        if r.ok is not None:
+            return wire.decode(r.ok.payload.to_bytes(), wire.SimControlReply).status
+    return None
+
+
+def run_bench(seconds: float = 10.0, short: bool = False, progress: Any = None) -> dict[str, Any]:
+    def step(name: str, frac: float) -> None:
+        if progress:
+            progress(name, frac)
+
+    out: dict[str, Any] = {}
+    step("controller compute", 0.0)
+    out["controller_compute"] = controller_compute(2.0 if short else 12.0)
+    step("emulator", 0.2)
+    out["emulator"] = emulator_cost(300 if short else 2000)
+    step("lockstep loop", 0.4)
+    out["lockstep"] = lockstep_loop(2 if short else 6)
+    mj = out["emulator"]["mujoco_alone_ticks_per_s"]
+    out["lockstep"]["ratio_to_mujoco_alone"] = out["lockstep"]["ticks_per_s"] / mj
+    step("realtime", 0.6)
+    out["realtime"] = realtime_run(2.0 if short else seconds)
+    step("realtime + recorder + dashboard", 0.8)
+    out["realtime_with_recorder_dashboard"] = realtime_run(2.0 if short else seconds, True, True)
+    step("done", 1.0)
+    out["units"] = {"*_ms": "milliseconds", "*_per_s": "per second", "realtime_factor": "robot s / wall s"}
+    return out

@@ -1,0 +1,680 @@
+"""The paper's experiments, one command each (issue 8): lockstep runs of the
+whole system (emulator and controller processes over Zenoh), recorded, with
+JSON figures and PNG plots that read like the paper's figures.
+
+``liptrack experiment NAME --out DIR [--json] [--seed N]``, NAME one of
+step-response, walk, turn, pavement, push-sweep, all.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.com_zmp.lipm import discretize, omega, simulate
+from controller.com_zmp.tracking import step_response_matrices
+from liptrack import wire
+from liptrack.lab.run import RunOptions, RunResult, run_scenario
+from liptrack.lab.trials import TrialPool
+
+EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep")
+DT = 0.005
+MASS = 43.0
+Z_C = 0.87
+
+Progress = Callable[[str, float], None]
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _run(opts: RunOptions, out: Path, name: str, progress: Progress | None) -> RunResult:
+    (out / "sessions").mkdir(parents=True, exist_ok=True)
+    opts = replace(
+        opts,
+        record=str(out / "sessions" / f"{name}.mcap"),
+        keep_data=True,
+        progress=(lambda f: progress(name, f)) if progress else None,
+    )
+    res = run_scenario(opts)
+    if not res.ok:
+        raise RuntimeError(f"{name}: {res.error}")
+    return res
+
+
+def _world(m: wire.Telemetry, p: list[float] | None) -> tuple[float, float] | None:
+    if p is None:
+        return None
+    from liptrack.session.scene import world_of_ground
+
+    o, yaw = world_of_ground(m)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return o[0] + c * p[0] - s * p[1], o[1] + s * p[0] + c * p[1]
+
+
+# ----------------------------------------------------------------- step-response
+def _model_response(tp: float, zc: float, n: int, kp: float, kd: float, paux: float) -> np.ndarray:
+    """States [x, x', p] (m, m/s, m) for n ticks after a p_aux step: eqs. (22)-(23)
+    closed by eq. (24) with gains k_p (1) and k_d (s)."""
+    A, B = step_response_matrices(zc, tp, kp, kd)
+    Ad, Bd = discretize(A, B, DT)
+    return simulate(Ad, Bd, np.zeros(3), np.full(n, paux))[1:]
+
+
+# fit bounds: T_p (s), realised k_d (s), z_c (m)
+TP_BOUNDS = (0.003, 0.6)
+KD_BOUNDS = (-8.0, 2.0)
+ZC_BOUNDS = (0.4, 1.5)
+
+
+def fit_step_response(
+    t: np.ndarray, x: np.ndarray, p: np.ndarray, kp: float, kd: float, paux: float
+) -> dict[str, float]:
+    """Fit eqs. (22)-(23), closed by eq. (24), to a measured step response (CoM x
+    and ZMP p relative to their values before the step, m; ``t`` in s):
+
+    1. the paper's model as it stands: T_p, with z_c = 0.87 m and the
+       commanded k_p, k_d (``T_p_s``);
+    2. T_p with the realised velocity gain free (``T_p_damped_s``,
+       ``k_d_realised_s``). The foot torque damping of eqs. (14)-(17) lets the
+       ankles yield at a rate proportional to the torque error, so while the
+       body leans the realised ZMP carries an extra term proportional to the
+       CoM velocity (about D / (m g z_c) per unit of velocity, D the feet's
+       summed damping): an effective k_d. ``extra_velocity_gain_s`` = k_d -
+       k_d_realised is that term;
+    3. as 2. with z_c free as well (the check of z_c, ``z_c_fit_m``).
+    """
+    from scipy.optimize import least_squares
+
+    n = len(t)
+
+    def fit(fun: Callable[[np.ndarray], np.ndarray], x0s: list[list[float]], lb: list[float], ub: list[float]):
+        def resid(v: np.ndarray) -> np.ndarray:
+            m = fun(v)
+            return np.concatenate([m[:, 0] - x, 0.5 * (m[:, 2] - p)])
+
+        best = None
+        for x0 in x0s:
+            r = least_squares(resid, x0=x0, bounds=(lb, ub))
+            if best is None or r.cost < best.cost:
+                best = r
+        assert best is not None
+        return best.x, fun(best.x)
+
+    starts = [0.02, 0.05, 0.1, 0.2]
+    v1, m1 = fit(
+        lambda v: _model_response(v[0], Z_C, n, kp, kd, paux), [[s] for s in starts], [TP_BOUNDS[0]], [TP_BOUNDS[1]]
+    )
+    v2, m2 = fit(
+        lambda v: _model_response(v[0], Z_C, n, kp, v[1], paux),
+        [[s, k] for s in starts for k in (kd, kd - 1.0)],
+        [TP_BOUNDS[0], KD_BOUNDS[0]],
+        [TP_BOUNDS[1], KD_BOUNDS[1]],
+    )
+    v3, m3 = fit(
+        lambda v: _model_response(v[0], v[2], n, kp, v[1], paux),
+        [[v2[0], v2[1], Z_C]],
+        [TP_BOUNDS[0], KD_BOUNDS[0], ZC_BOUNDS[0]],
+        [TP_BOUNDS[1], KD_BOUNDS[1], ZC_BOUNDS[1]],
+    )
+
+    def rms(a: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(a**2)))
+
+    return {
+        "T_p_s": float(v1[0]),
+        "fit_rms_com_m": rms(m1[:, 0] - x),
+        "fit_rms_zmp_m": rms(m1[:, 2] - p),
+        "T_p_damped_s": float(v2[0]),
+        "k_d_realised_s": float(v2[1]),
+        "extra_velocity_gain_s": float(kd - v2[1]),
+        "fit_rms_com_damped_m": rms(m2[:, 0] - x),
+        "fit_rms_zmp_damped_m": rms(m2[:, 2] - p),
+        "z_c_fit_m": float(v3[2]),
+        "T_p_z_c_fit_s": float(v3[0]),
+        "fit_rms_com_z_c_m": rms(m3[:, 0] - x),
+        "steady_com_m": float(np.mean(x[-100:])),
+        "model_steady_com_m": paux / (-kp - 1),
+    }
+
+
+def _at_bound(v: float, bounds: tuple[float, float]) -> bool:
+    span = bounds[1] - bounds[0]
+    return not bounds[0] + 1e-3 * span < v < bounds[1] - 1e-3 * span
+
+
+def step_time(ts: np.ndarray, params_version: np.ndarray, t_nominal: float) -> float:
+    """When the p_aux step took effect: the first telemetry sample at or after
+    ``t_nominal - 0.5`` s whose parameter version is newer than before it.
+
+    The parameter request travels over the bus, so the controller applies it a
+    few ticks after the nominal time (about 60 ms in lockstep); fitting from
+    the nominal time would add that to the identified delay. Falls back to
+    ``t_nominal`` when no new version is seen. ``ts`` in s.
+    """
+    win = np.flatnonzero(ts >= t_nominal - 0.5)
+    if len(win) == 0:
+        return t_nominal
+    v0 = params_version[win[0]]
+    newer = win[params_version[win] > v0]
+    return float(ts[newer[0]]) if len(newer) else t_nominal
+
+
+def analyse_step_axis(
+    tele: list[wire.Telemetry], t0_tick: int, i: int, t_step: float, kp: float, kd: float, paux: float
+) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Fit one axis (0 sagittal, 1 lateral) of a recorded step response:
+    telemetry of the run, the pattern's first tick, the nominal step time (s
+    after it). Returns the fit's figures and the series to plot (t s, CoM m,
+    CoM speed m/s, ZMP m, relative to before the step)."""
+    tele = [m for m in tele if m.zmp_meas is not None]
+    ts = np.array([(m.tick - t0_tick) * DT for m in tele])
+    x = np.array([m.com[i] for m in tele])
+    v = np.array([m.com_vel[i] for m in tele])
+    p = np.array([m.zmp_meas[i] for m in tele])  # type: ignore[index]
+    t_applied = step_time(ts, np.array([m.params_version for m in tele]), t_step)
+    before = (ts > t_applied - 0.5) & (ts < t_applied)
+    after = ts >= t_applied
+    if before.sum() < 10 or after.sum() < 200:
+        raise RuntimeError("step response: too little data around the step")
+    x0, p0 = x[before].mean(), p[before].mean()
+    tt = ts[after] - t_applied
+    fit = fit_step_response(tt, x[after] - x0, p[after] - p0, kp, kd, paux)
+    fit["step_applied_after_s"] = t_applied - t_step
+    fit["at_bounds"] = bool(_at_bound(fit["T_p_damped_s"], TP_BOUNDS) or _at_bound(fit["k_d_realised_s"], KD_BOUNDS))
+    return fit, {"t": tt, "x": x[after] - x0, "v": v[after], "p": p[after] - p0}
+
+
+def step_response(out: Path, seed: int = 0, progress: Progress | None = None) -> dict[str, Any]:
+    """Section IV-B, Fig. 9: stand with eq. (24), k_p = -2.67, k_d = -0.34, a 2 cm p_aux."""
+    kp, kd, paux, t_step, t_after = -2.67, -0.34, 0.02, 2.0, 4.0
+    figs: dict[str, Any] = {"k_p": kp, "k_d": kd, "p_aux_m": paux}
+    series = {}
+    for axis, key in (("sagittal", "p_aux_x"), ("lateral", "p_aux_y")):
+        res = _run(
+            RunOptions(
+                scenario="stand",
+                seed=seed,
+                duration=t_step + t_after,
+                gains={"law": "step_response", "k_p": kp, "k_d": kd},
+                param_changes=[(t_step, {key: paux})],
+            ),
+            out,
+            f"step-response-{axis}",
+            progress,
+        )
+        i = 0 if axis == "sagittal" else 1
+        figs[axis], series[axis] = analyse_step_axis(res.data["tele"], res.data["t0_tick"], i, t_step, kp, kd, paux)
+    plot_step_response(figs, series, out / "step-response.png")
+    degenerate = [a for a in ("sagittal", "lateral") if figs[a]["at_bounds"]]
+    figs["fit_at_bounds"] = degenerate
+    # a fit stuck on a bound identifies nothing: keep the paper's value then
+    tps = [figs[a]["T_p_damped_s"] for a in ("sagittal", "lateral")]
+    figs["suggested_T_p_s"] = 0.05 if degenerate else float(np.mean(tps))
+    figs["plot"] = "step-response.png"
+    return figs
+
+
+def plot_step_response(figs: dict[str, Any], series: dict[str, dict[str, np.ndarray]], path: Path) -> None:
+    """Fig. 9 layout: CoM and ZMP (upper), CoM speed (lower), experiment
+    (bold) against the models (thin), sagittal and lateral."""
+    plt = _plt()
+    kp, kd, paux = figs["k_p"], figs["k_d"], figs["p_aux_m"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for col, axis in enumerate(("sagittal", "lateral")):
+        f, s = figs[axis], series[axis]
+        tt = s["t"]
+        m = _model_response(f["T_p_damped_s"], Z_C, len(tt), kp, f["k_d_realised_s"], paux)
+        m0 = _model_response(f["T_p_s"], Z_C, len(tt), kp, kd, paux)
+        ax = axes[0, col]
+        ax.plot(tt, s["x"] * 100, "k", lw=2, label="CoM (experiment)")
+        ax.plot(tt, s["p"] * 100, "r", lw=1.5, label="ZMP (experiment)")
+        ax.plot(
+            tt,
+            m[:, 0] * 100,
+            "k",
+            lw=0.8,
+            label=f"CoM model (T_p={f['T_p_damped_s'] * 1000:.0f} ms, realised k_d={f['k_d_realised_s']:.2f} s)",
+        )
+        ax.plot(tt, m[:, 2] * 100, "r--", lw=0.8, label="ZMP model")
+        label0 = f"CoM model, commanded k_d (T_p={f['T_p_s'] * 1000:.0f} ms)"
+        ax.plot(tt, m0[:, 0] * 100, color="0.6", lw=0.8, label=label0)
+        ax.set_title(f"{axis}: step response, k_p={kp}, k_d={kd}, p_aux=2 cm")
+        ax.set_ylabel("cm")
+        ax.legend(fontsize=7)
+        ax = axes[1, col]
+        ax.plot(tt, s["v"] * 100, "k", lw=2, label="CoM speed (experiment)")
+        ax.plot(tt, m[:, 1] * 100, "k", lw=0.8, label="model")
+        ax.set_xlabel("time after the step [s]")
+        ax.set_ylabel("cm/s")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# -------------------------------------------------------------------- walking
+def _walk_like(
+    name: str,
+    out: Path,
+    opts: RunOptions,
+    progress: Progress | None,
+    title: str,
+    extra: Callable[[Any, RunResult], None] | None = None,
+) -> dict[str, Any]:
+    res = _run(opts, out, name, progress)
+    tele = [m for m in res.data["tele"] if m.state == "walking"]
+    figs = res.as_dict()
+    if not tele:
+        return figs
+    plt = _plt()
+    t0 = res.data["t0_tick"]
+    ts = np.array([(m.tick - t0) * DT for m in tele])
+    com = np.array([_world(m, m.com) for m in tele])
+    com_r = np.array([_world(m, m.com_ref) for m in tele])
+    zr = np.array([_world(m, m.zmp_ref) for m in tele])
+    zm = np.array([_world(m, m.zmp_meas) if m.zmp_meas else (np.nan, np.nan) for m in tele], dtype=float)
+    fig = plt.figure(figsize=(12, 8))
+    ax = fig.add_subplot(3, 1, 1)
+    ax.plot(com_r[:, 0], com_r[:, 1], "k", lw=0.8, label="CoM (pattern)")
+    ax.plot(zr[:, 0], zr[:, 1], "r", lw=0.8, label="ZMP (pattern)")
+    ax.plot(com[:, 0], com[:, 1], "k", lw=2, label="CoM (realised)")
+    ax.plot(zm[:, 0], zm[:, 1], "r", lw=1.2, alpha=0.6, label="ZMP (measured)")
+    ax.set_aspect("equal")
+    ax.set_title(f"{title}: top view [m]")
+    ax.legend(fontsize=7, ncol=4)
+    for k, lbl in ((0, "sagittal (x)"), (1, "lateral (y)")):
+        ax = fig.add_subplot(3, 1, 2 + k)
+        ax.plot(ts, com_r[:, k], "k", lw=0.8, label="CoM pattern")
+        ax.plot(ts, zr[:, k], "r", lw=0.8, label="ZMP pattern")
+        ax.plot(ts, com[:, k], "k", lw=2, label="CoM")
+        ax.plot(ts, zm[:, k], "r", lw=1, alpha=0.6, label="ZMP")
+        ax.set_ylabel(f"{lbl} [m]")
+        ax.legend(fontsize=7, ncol=4)
+    ax.set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(out / f"{name}.png", dpi=110)
+    plt.close(fig)
+    figs["plot"] = f"{name}.png"
+    err_c = np.linalg.norm(com - com_r, axis=1)
+    ok = ~np.isnan(zm[:, 0])
+    err_z = np.linalg.norm(zm[ok] - zr[ok], axis=1)
+    figs.update(
+        com_rms_m=float(np.sqrt(np.mean(err_c**2))),
+        com_max_m=float(err_c.max()),
+        zmp_rms_m=float(np.sqrt(np.mean(err_z**2))),
+        zmp_max_m=float(err_z.max()),
+    )
+    if extra is not None:
+        extra(figs, res)
+    return figs
+
+
+def walk(out: Path, seed: int = 0, progress: Progress | None = None, short: bool = False) -> dict[str, Any]:
+    """Fig. 11-13: 0.265 m steps, 1.1 s."""
+    ov = {"steps": 3} if short else {}
+    return _walk_like(
+        "walk", out, RunOptions(scenario="walk", seed=seed, overrides=ov), progress, "walk 0.265 m / 1.1 s (Fig. 12-13)"
+    )
+
+
+def turn(out: Path, seed: int = 0, progress: Progress | None = None, short: bool = False) -> dict[str, Any]:
+    """Fig. 14-16: the 90 degree clockwise turn; chest and pelvis roll/pitch/yaw."""
+
+    def posture(figs: dict[str, Any], res: RunResult) -> None:
+        plt = _plt()
+        tele = [m for m in res.data["tele"] if m.state == "walking"]
+        t0 = res.data["t0_tick"]
+        ts = np.array([(m.tick - t0) * DT for m in tele])
+        fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+        yaw0 = tele[0].pelvis_rpy[2]
+        for i, name in enumerate(("roll", "pitch", "yaw")):
+            ax = axes[i]
+            ch = np.degrees([m.chest_rpy[i] for m in tele])
+            chr_ = np.degrees([m.chest_rpy_ref[i] for m in tele])
+            pe = np.degrees([m.pelvis_rpy[i] for m in tele])
+            per = np.degrees([m.pelvis_rpy_ref[i] for m in tele])
+            if name == "yaw":  # the estimate's yaw is relative (unobservable): align its start
+                ch = np.degrees(np.unwrap(np.radians(ch))) - math.degrees(yaw0) + chr_[0]
+                pe = np.degrees(np.unwrap(np.radians(pe))) - math.degrees(yaw0) + per[0]
+                chr_ = np.degrees(np.unwrap(np.radians(chr_)))
+                per = np.degrees(np.unwrap(np.radians(per)))
+            ax.plot(ts, ch, "k", lw=2, label="chest")
+            ax.plot(ts, chr_, "k", lw=0.8, label="chest pattern")
+            ax.plot(ts, pe, "b--", lw=2, label="pelvis")
+            ax.plot(ts, per, "b--", lw=0.8, label="pelvis pattern")
+            ax.set_ylabel(f"{name} [deg]")
+            ax.legend(fontsize=7, ncol=4)
+        axes[-1].set_xlabel("time [s]")
+        fig.suptitle("Posture during the 90 degree turn (Fig. 16)")
+        fig.tight_layout()
+        fig.savefig(out / "turn-posture.png", dpi=110)
+        plt.close(fig)
+        figs["posture_plot"] = "turn-posture.png"
+        ch_err = [math.hypot(m.chest_rpy[0] - m.chest_rpy_ref[0], m.chest_rpy[1] - m.chest_rpy_ref[1]) for m in tele]
+        figs["chest_rms_deg"] = float(np.degrees(np.sqrt(np.mean(np.square(ch_err)))))
+
+    ov = {"steps": 3, "turn_deg": -30.0} if short else {}
+    return _walk_like(
+        "turn",
+        out,
+        RunOptions(scenario="turn", seed=seed, overrides=ov),
+        progress,
+        "90 degree clockwise turn (Fig. 15)",
+        posture,
+    )
+
+
+def pavement(
+    out: Path, seed: int = 0, progress: Progress | None = None, rough_amp: float = 0.01, short: bool = False
+) -> dict[str, Any]:
+    """Fig. 17-18: the flat-ground pattern (0.2 m, 1.2 s) on a 3 degree slope and on rough ground."""
+    figs: dict[str, Any] = {}
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(13, 7), sharex="col")
+    for col, terrain in enumerate(("slope:3", f"rough:{rough_amp}:{seed + 1}")):
+        name = "pavement-slope" if col == 0 else "pavement-rough"
+        ov = {"steps": 3} if short else {}
+        res = _run(RunOptions(scenario="pavement", terrain=terrain, seed=seed, overrides=ov), out, name, progress)
+        d = res.as_dict()
+        tele = [m for m in res.data["tele"] if m.state == "walking"]
+        t0 = res.data["t0_tick"]
+        ts = np.array([(m.tick - t0) * DT for m in tele])
+        if tele:
+            com = np.array([_world(m, m.com)[0] for m in tele])
+            zm = np.array([(_world(m, m.zmp_meas) or (np.nan, np.nan))[0] for m in tele])
+            zr = np.array([_world(m, m.zmp_ref)[0] for m in tele])
+            ax = axes[0, col]
+            ax.plot(ts, com, "k", lw=2, label="CoM")
+            ax.plot(ts, zm, "r", lw=1, alpha=0.7, label="ZMP")
+            ax.plot(ts, zr, "r", lw=0.6, ls="--", label="ZMP pattern")
+            ax.set_title(f"{terrain}: walking direction [m] (Fig. 18a)")
+            ax.legend(fontsize=7)
+            ax = axes[1, col]
+            ax.plot(ts, np.degrees([m.foot_r[1] for m in tele]), label="right ankle pitch control")
+            ax.plot(ts, np.degrees([m.foot_l[1] for m in tele]), label="left ankle pitch control")
+            ax.set_ylabel("deg (eq. 17)")
+            ax.set_xlabel("time [s]")
+            ax.legend(fontsize=7)
+            d["ankle_pitch_mean_deg"] = float(np.degrees(np.mean([m.foot_r[1] + m.foot_l[1] for m in tele]) / 2))
+        figs["slope" if col == 0 else "rough"] = d
+    fig.tight_layout()
+    fig.savefig(out / "pavement.png", dpi=110)
+    plt.close(fig)
+    figs["plot"] = "pavement.png"
+    return figs
+
+
+# ----------------------------------------------------------------- push-sweep
+PUSH_DIRS = {"forward": (1.0, 0.0), "backward": (-1.0, 0.0), "sideways": (0.0, 1.0)}
+PUSH_DURATION = 0.1
+WALK_PUSH_PHASE = "middle of the second single support (left foot in support)"
+
+
+def ankle_limit(direction: str) -> float:
+    """Impulse (N s) that puts the capture point on the sole's edge (LIPM, ankle
+    strategy), from double-support standing: I = M omega d, d the distance from
+    the CoM's ground projection to the edge of the support polygon."""
+    d = {"forward": 0.13 - 0.015, "backward": 0.09 + 0.015, "sideways": 0.08 + 0.055}[direction]
+    return MASS * omega(Z_C) * d
+
+
+_interrupted = threading.Event()
+
+
+def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, pool: TrialPool) -> bool:
+    if _interrupted.is_set():
+        raise RuntimeError("interrupted")
+    dx, dy = PUSH_DIRS[direction]
+    f = impulse / PUSH_DURATION
+    if walking:
+        # 4 steps; the push lands at the middle of the second single support
+        at = 1.0 + 1.1 + 0.5 * 0.88
+        opts = RunOptions(
+            scenario="walk",
+            overrides={"steps": 4},
+            seed=seed,
+            stabilizer=stabilizer,
+            pushes=[(at, (dx * f, dy * f, 0.0), PUSH_DURATION)],
+        )
+    else:
+        opts = RunOptions(
+            scenario="stand",
+            seed=seed,
+            stabilizer=stabilizer,
+            duration=4.0,
+            pushes=[(0.5, (dx * f, dy * f, 0.0), PUSH_DURATION)],
+        )
+    res = pool.run(opts)
+    if not res.ok:
+        raise RuntimeError(res.error)
+    return not res.fell
+
+
+def bisect_impulse(
+    direction: str,
+    walking: bool,
+    stabilizer: bool,
+    seed: int,
+    pool: TrialPool | None = None,
+    hi: float = 40.0,
+    tol: float = 1.0,
+) -> dict[str, Any]:
+    """Largest survivable impulse by bisection on [0, hi] (N s). The trials run
+    on ``pool`` (default: one local pair)."""
+    pool = pool or TrialPool(local=1)
+    lo = 0.0
+    trials = []
+    if not _survives(0.0, direction, walking, stabilizer, seed, pool):
+        return {"max_impulse_ns": 0.0, "trials": [(0.0, False)]}
+    trials.append((0.0, True))
+    if _survives(hi, direction, walking, stabilizer, seed, pool):
+        return {"max_impulse_ns": hi, "trials": [*trials, (hi, True)], "capped": True}
+    trials.append((hi, False))
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        ok = _survives(mid, direction, walking, stabilizer, seed, pool)
+        trials.append((mid, ok))
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    return {"max_impulse_ns": lo, "trials": trials}
+
+
+def push_sweep(
+    out: Path,
+    seed: int = 0,
+    progress: Progress | None = None,
+    workers: int = 1,
+    directions: tuple[str, ...] = ("forward", "backward", "sideways"),
+    tol: float = 1.0,
+    hi: float = 40.0,
+    pool: TrialPool | None = None,
+) -> dict[str, Any]:
+    """Largest survivable push per condition, direction and stabilizer on/off.
+    The bisections run side by side; ``pool`` decides where each trial runs
+    (default: ``workers`` local pairs; see :class:`~liptrack.lab.trials.TrialPool`
+    for workers on other hosts)."""
+    jobs = [(d, w, s) for w in (False, True) for d in directions for s in (True, False)]
+    done = 0
+    results: dict[str, Any] = {}
+    pool = pool or TrialPool(local=max(1, workers))
+
+    def one(job: tuple[str, bool, bool]) -> tuple[tuple[str, bool, bool], dict[str, Any]]:
+        d, w, s = job
+        return job, bisect_impulse(d, w, s, seed, pool, hi=hi, tol=tol)
+
+    # one thread per bisection: the pool's free slots set how many trials run at once
+    ex = ThreadPoolExecutor(max_workers=len(jobs))
+    _interrupted.clear()
+    try:
+        for job, r in ex.map(one, jobs):
+            d, w, s = job
+            key = f"{'walking' if w else 'standing'}/{d}/{'on' if s else 'off'}"
+            results[key] = r
+            done += 1
+            if progress:
+                progress("push-sweep", done / len(jobs))
+    except BaseException:
+        # interrupted: drop the trials not started; running ones end after their trial
+        _interrupted.set()
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+    table = []
+    for w in ("standing", "walking"):
+        for d in directions:
+            if f"{w}/{d}/on" not in results:
+                continue
+            on = results[f"{w}/{d}/on"]["max_impulse_ns"]
+            off = results[f"{w}/{d}/off"]["max_impulse_ns"]
+            lim = ankle_limit(d)
+            table.append(
+                {
+                    "condition": w,
+                    "direction": d,
+                    "stabilizer_on_ns": on,
+                    "stabilizer_off_ns": off,
+                    "ankle_limit_ns": lim,
+                    "on_over_limit": on / lim,
+                    "off_over_limit": off / lim,
+                }
+            )
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 4))
+    labels = [f"{r['condition']}\n{r['direction']}" for r in table]
+    xs = np.arange(len(table))
+    ax.bar(xs - 0.2, [r["stabilizer_on_ns"] for r in table], 0.4, label="stabilizer on")
+    ax.bar(xs + 0.2, [r["stabilizer_off_ns"] for r in table], 0.4, label="stabilizer off")
+    ax.plot(xs, [r["ankle_limit_ns"] for r in table], "k_", ms=30, mew=2, label="LIPM ankle-strategy limit")
+    ax.set_xticks(xs, labels, fontsize=8)
+    ax.set_ylabel("largest survivable impulse [N s]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "push-sweep.png", dpi=110)
+    plt.close(fig)
+    return {
+        "table": table,
+        "trials": results,
+        "push_duration_s": PUSH_DURATION,
+        "walking_phase": WALK_PUSH_PHASE,
+        "resolution_ns": tol,
+        "plot": "push-sweep.png",
+        "trials_by_worker": dict(pool.done_by),
+        "trial_retries": pool.retries,
+    }
+
+
+# ------------------------------------------------------------------------- all
+def run_experiment(
+    name: str,
+    out: Path,
+    seed: int = 0,
+    progress: Progress | None = None,
+    workers: int = 1,
+    short: bool = False,
+    pool: TrialPool | None = None,
+) -> dict[str, Any]:
+    """Run one experiment (or ``all``); ``short`` is a quick, rough version for
+    tests. push-sweep's trials run on ``pool`` if given, else on ``workers``
+    local pairs."""
+    out.mkdir(parents=True, exist_ok=True)
+    if name == "step-response":
+        figs = step_response(out, seed, progress)
+    elif name == "walk":
+        figs = walk(out, seed, progress, short)
+    elif name == "turn":
+        figs = turn(out, seed, progress, short)
+    elif name == "pavement":
+        figs = pavement(out, seed, progress, short=short)
+    elif name == "push-sweep":
+        figs = (
+            push_sweep(out, seed, progress, workers=workers, directions=("sideways",), tol=10.0, hi=20.0, pool=pool)
+            if short
+            else push_sweep(out, seed, progress, workers=workers, pool=pool)
+        )
+    elif name == "all":
+        figs = {n: run_experiment(n, out, seed, progress, workers, short, pool) for n in EXPERIMENTS}
+        (out / "summary.md").write_text(summary_markdown(figs))
+    else:
+        raise ValueError(f"unknown experiment {name!r}; one of {', '.join((*EXPERIMENTS, 'all'))}")
+    (out / f"{name}.json").write_text(json.dumps(figs, indent=1, default=float))
+    return figs
+
+
+def summary_markdown(figs: dict[str, Any]) -> str:
+    L = ["# liptrack: the paper's experiments", ""]
+    sr = figs.get("step-response")
+    if sr:
+        L += [
+            "## Step response (Section IV-B, Fig. 9)",
+            "",
+            f"Identified ZMP delay T_p (eqs. 22-24, with the realised velocity gain k_d fitted): sagittal "
+            f"{sr['sagittal']['T_p_damped_s'] * 1000:.0f} ms (k_d {sr['sagittal']['k_d_realised_s']:.2f} s), lateral "
+            f"{sr['lateral']['T_p_damped_s'] * 1000:.0f} ms (k_d {sr['lateral']['k_d_realised_s']:.2f} s), "
+            f"commanded k_d {sr['k_d']} s; paper: 50 ms. "
+            f"Fit rms CoM {sr['sagittal']['fit_rms_com_damped_m'] * 1000:.1f} / "
+            f"{sr['lateral']['fit_rms_com_damped_m'] * 1000:.1f} mm (the paper's model with the commanded k_d: "
+            f"T_p {sr['sagittal']['T_p_s'] * 1000:.0f} / {sr['lateral']['T_p_s'] * 1000:.0f} ms, rms "
+            f"{sr['sagittal']['fit_rms_com_m'] * 1000:.1f} / {sr['lateral']['fit_rms_com_m'] * 1000:.1f} mm); "
+            "z_c fitted "
+            f"{sr['sagittal']['z_c_fit_m']:.2f} / {sr['lateral']['z_c_fit_m']:.2f} m. "
+            f"Suggested T_p: {sr['suggested_T_p_s']:.3f} s.",
+            "",
+            "![](step-response.png)",
+            "",
+        ]
+    for n, title in (("walk", "Walk (Fig. 11-13)"), ("turn", "Turn (Fig. 14-16)")):
+        w = figs.get(n)
+        if w:
+            L += [
+                f"## {title}",
+                "",
+                f"fell: {w['fell']}, steps: {w['steps_completed']}, distance {w['distance_m']:.2f} m, "
+                f"yaw {w['yaw_deg']:.0f} deg; CoM rms {w.get('com_rms_m', float('nan')) * 1000:.1f} mm, "
+                f"ZMP rms {w.get('zmp_rms_m', float('nan')) * 1000:.1f} mm.",
+                "",
+                f"![]({n}.png)",
+                "",
+            ]
+            if n == "turn":
+                L += ["![](turn-posture.png)", ""]
+    p = figs.get("pavement")
+    if p:
+        L += ["## Pavement (Fig. 17-18)", ""]
+        for k in ("slope", "rough"):
+            d = p[k]
+            L.append(
+                f"* {d['terrain']}: fell {d['fell']}, distance {d['distance_m']:.2f} m, steps {d['steps_completed']}"
+            )
+        L += ["", "![](pavement.png)", ""]
+    ps = figs.get("push-sweep")
+    if ps:
+        L += [
+            "## Push sweep",
+            "",
+            f"Pushes of {ps['push_duration_s']} s on the pelvis; walking: "
+            f"{ps['walking_phase']}; bisection to {ps['resolution_ns']} N s.",
+            "",
+            "| condition | direction | on [N s] | off [N s] | LIPM ankle limit [N s] | on/limit |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in ps["table"]:
+            L.append(
+                f"| {r['condition']} | {r['direction']} | {r['stabilizer_on_ns']:.1f} | "
+                f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | {r['on_over_limit']:.2f} |"
+            )
+        L += ["", "![](push-sweep.png)", ""]
+    return "\n".join(L)

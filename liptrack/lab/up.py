@@ -1,0 +1,77 @@
+"""``liptrack up``: the whole system on this machine, in real time.
+
+Starts a Zenoh session that owns the meeting endpoint (so the services can be
+restarted without cutting the others off), then the emulator, the controller,
+the session recorder and the dashboard as separate processes; prints where
+the dashboard is; on Ctrl-C stops them, the recorder last so the session file
+is complete.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+from liptrack.config import Config
+from liptrack.lab.run import default_record_path, stop_procs
+from liptrack.net import open_session
+
+
+@dataclass
+class UpOptions:
+    config: str | None = None
+    dashboard_port: int = 8080
+    autostart: str = ""
+    record: str | None = None
+    no_record: bool = False
+    no_dashboard: bool = False
+    terrain: str | None = None
+
+
+def _spawn(args: list[str]) -> subprocess.Popen:
+    # the services stop with `liptrack up`, even if it is killed (liptrack.cliargs.PARENT_ENV)
+    env = dict(os.environ, LIPTRACK_PARENT_PID=str(os.getpid()))
+    return subprocess.Popen([sys.executable, "-m", "liptrack.cli", *args], start_new_session=True, env=env)
+
+
+def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
+    net = cfg.network
+    common = ["--robot", net.robot, "--endpoint", net.endpoint]
+    for c in net.connect:
+        common += ["--connect", c]
+    if opts.config:
+        common += ["--config", opts.config]
+    procs: dict[str, subprocess.Popen] = {}
+    with open_session(net):
+        if not opts.no_record:
+            out = opts.record or str(default_record_path(cfg.recorder.folder))
+            procs["recorder"] = _spawn(["record", *common, "--out", out, "-q"])
+            print(f"recording: {out}", flush=True)
+            time.sleep(1.0)
+        sim = ["sim", *common, "--mode", "realtime", "-q"]
+        if opts.terrain:
+            sim += ["--terrain", opts.terrain]
+        procs["sim"] = _spawn(sim)
+        ctrl = ["controller", *common, "--mode", "realtime", "-q"]
+        if opts.autostart:
+            ctrl += ["--autostart", opts.autostart]
+        procs["controller"] = _spawn(ctrl)
+        if not opts.no_dashboard:
+            procs["dashboard"] = _spawn(["dashboard", *common, "--port", str(opts.dashboard_port), "-q"])
+            print(f"dashboard: http://127.0.0.1:{opts.dashboard_port}  (Ctrl-C stops everything)", flush=True)
+        code = 0
+        while not stop.is_set():
+            stop.wait(0.5)
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    print(f"liptrack up: {name} exited with code {p.returncode}; stopping", file=sys.stderr)
+                    stop.set()
+                    code = 1
+        stop_procs([p for n, p in procs.items() if n != "recorder"])
+        if "recorder" in procs:
+            stop_procs([procs["recorder"]], timeout=10.0)
+    return code

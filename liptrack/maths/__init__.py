@@ -1,0 +1,1 @@
+"""Shared maths, pure numpy: rotations (:mod:`.rotations`) and polygons (:mod:`.geometry`)."""

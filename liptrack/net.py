@@ -1,0 +1,87 @@
+"""Zenoh sessions for liptrack services: one place that configures the network.
+
+Topology: every service runs a Zenoh *router*-mode session that tries to
+listen on the meeting endpoint (default ``tcp/127.0.0.1:7447``) and connects to
+it. The first service started owns the endpoint and routes for the others; if
+it stops, another one takes the endpoint over (listen and connect both retry),
+so services can start in any order and survive each other's restarts.
+
+Loopback only by default: multicast and gossip scouting are off and nothing
+listens on another interface unless ``network.listen`` says so.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from liptrack.config import NetworkConfig
+
+log = logging.getLogger(__name__)
+
+_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+
+
+def zenoh_config(net: NetworkConfig, *, listen: bool = True) -> zenoh.Config:
+    """The Zenoh config of a liptrack service.
+
+    ``listen=False`` makes a pure client of the meeting point (short-lived tools).
+    """
+    conf = zenoh.Config.from_file(net.zenoh_config) if net.zenoh_config else zenoh.Config()
+
+    def put(key: str, value: Any) -> None:
+        conf.insert_json5(key, json.dumps(value))
+
+    put("mode", "router")
+    put("scouting/multicast/enabled", False)
+    put("scouting/gossip/enabled", False)
+    listen_eps = ([net.endpoint] if listen else []) + list(net.listen)
+    put("listen/endpoints", listen_eps)
+    put("listen/exit_on_failure", False)
+    put("listen/retry", _RETRY)
+    put("connect/endpoints", [net.endpoint, *net.connect])
+    put("connect/exit_on_failure", False)
+    put("connect/timeout_ms", -1)
+    put("connect/retry", _RETRY)
+    # a hung (not killed) peer is noticed after the lease; keep it short
+    put("transport/link/tx/lease", 1000)
+    put("transport/link/tx/keep_alive", 4)
+    # deeper queues: a briefly busy subscriber (the recorder) drops nothing
+    for prio in ("real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low"):
+        put(f"transport/link/tx/queue/size/{prio}", 16)
+    put("transport/link/tx/queue/congestion_control/drop/wait_before_drop", 5000)
+    if net.lowlatency:
+        put("transport/unicast/lowlatency", True)
+        put("transport/unicast/qos/enabled", False)
+    put("adminspace/enabled", False)
+    put("timestamping/enabled", {"router": True, "peer": True, "client": True})
+    return conf
+
+
+def open_session(net: NetworkConfig, *, listen: bool = True) -> zenoh.Session:
+    """Open a session; close it with ``session.close()`` or use it in ``with``."""
+    return zenoh.open(zenoh_config(net, listen=listen))
+
+
+class Latest:
+    """A subscriber callback that keeps only the latest sample's payload bytes,
+    and wakes a waiter. The callback does nothing else (loop-shape rule)."""
+
+    def __init__(self, wake: Callable[[], None] | None = None) -> None:
+        self.payload: bytes | None = None
+        self.count = 0
+        self._wake = wake
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        self.payload = sample.payload.to_bytes()
+        self.count += 1
+        if self._wake is not None:
+            self._wake()
+
+    def take(self) -> bytes | None:
+        p, self.payload = self.payload, None
+        return p

@@ -1,0 +1,243 @@
+"""The controller's parameters as an interface: every gain, time constant and
+threshold of the stabilizer, with its type, unit and range.
+
+These frozen dataclasses are what ``[controller.gains]``, ``[controller.thresholds]``
+and ``[controller.landing]`` of ``config/liptrack.toml`` load into, and
+:data:`SPECS` is the flat table of names the params queryable
+(``liptrack/<robot>/ctrl/params``) and the dashboard speak. Range and type
+checks live here (:func:`validate_ranges`); the rule that needs the paper's
+maths (the closed loop of eq. 27 strictly stable) is the controller's
+(:func:`controller.params.validate_set`). Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Every gain and time constant of the stabilizer (SI units)."""
+
+    poles: tuple[float, float, float] = (-13.0, -3.0, -3.357955)
+    """Closed-loop poles of eq. (27), 1/s (the paper: -13, -3, -omega_c)."""
+    K: tuple[float, float, float] | None = None
+    """State feedback of eq. (26) set directly; None = placed from ``poles``."""
+    t_p: float = 0.05
+    """ZMP delay T_p of eq. (22), s."""
+    z_c: float = 0.87
+    """CoM height of eq. (23), m."""
+    k_c: float = 5.0
+    """Chest posture gain k_C, 1/s (eqs. 1-2)."""
+    t_c: float = 2.0
+    """Chest posture time constant T_C, s."""
+    foot_d_r_roll: float = 150.0
+    """Right foot torque damping D about the sole's x axis, N m / (rad/s) (eq. 16)."""
+    foot_d_r_pitch: float = 150.0
+    """Right foot torque damping D about the sole's y axis, N m / (rad/s) (eq. 17)."""
+    foot_d_l_roll: float = 150.0
+    foot_d_l_pitch: float = 150.0
+    foot_t_r_roll: float = 0.5
+    """Right foot roll time constant T back to neutral, s (eq. 14)."""
+    foot_t_r_pitch: float = 0.5
+    foot_t_l_roll: float = 0.5
+    foot_t_l_pitch: float = 0.5
+    foot_t_standing: float = 5.0
+    """Time constant T of eq. (14) for a foot on the ground while the pattern
+    stands still, s (liptrack's addition). Standing, a short T leaks the torque
+    control (the realised ZMP falls short of p^d*: half of it at 0.5 s, Fig. 9);
+    walking, the feet's T above is kept, as a long one lets the damping outputs
+    drift over the steps (with 5 s, 5 of 30 seeded 10-step walks fell)."""
+    force_d: float = 30000.0
+    """Force difference damping D, N / (m/s) (eq. 18)."""
+    force_t: float = 0.3
+    """Force difference time constant T, s."""
+    distribute_measured: bool = True
+    """Eq. (9) with the measured vertical foot forces (True) or with the targets of
+    eqs. (4)-(5) (False, as printed)."""
+    stabilizer: bool = True
+    """False: play the pattern open loop."""
+    law: str = "tracking"
+    """CoM/ZMP law: ``tracking`` (eq. 26) or ``step_response`` (eq. 24, Fig. 9)."""
+    k_p: float = -2.67
+    """Eq. (24) position gain (Fig. 9: -2.67)."""
+    k_d: float = -0.34
+    """Eq. (24) velocity gain, s (Fig. 9: -0.34)."""
+    p_aux_x: float = 0.0
+    """Eq. (24) auxiliary ZMP input along the ground frame's x, m."""
+    p_aux_y: float = 0.0
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    tilt_rad: float = 0.5
+    """Fallen if the pelvis tilts more than this from vertical."""
+    capture_point_m: float = 0.12
+    """Fallen if the capture point is this far outside the support polygon."""
+    contact_n: float = 25.0
+    """Vertical force of a foot in contact, N."""
+
+
+@dataclass(frozen=True)
+class LandingParams:
+    enabled: bool = True
+    touch_n: float = 40.0
+    """Vertical force that counts as touchdown, N."""
+    search_speed: float = 0.05
+    """Downward search speed of a late foot, m/s."""
+    max_offset_m: float = 0.05
+    """Largest ground height difference between the feet (a step up or down), m.
+    The ground under the robot as a whole is not limited (a long slope)."""
+    anchor_t: float = 0.15
+    """Time constant of the anchor moving between feet, s."""
+    rest_n: float = 20.0
+    """Vertical force an early-landed foot is regulated to until double support, N."""
+    damping: float = 3000.0
+    """Damping D of that force law, N / (m/s)."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    kind: str  # "float", "bool", "vec3", "choice"
+    lo: float = -math.inf
+    hi: float = math.inf
+    unit: str = ""
+    doc: str = ""
+    group: str = "gains"  # which dataclass holds it: gains, thresholds, landing
+    field: str = ""  # field name there (default: the parameter name)
+    choices: tuple[str, ...] = ()
+
+
+SPECS: dict[str, Spec] = {
+    "poles": Spec("vec3", -200.0, -0.05, "1/s", "closed-loop poles of eq. (27); complex not supported here"),
+    "K": Spec("vec3", -100.0, 100.0, "m/m, m/(m/s), m/m", "state feedback of eq. (26); null = from the poles"),
+    "t_p": Spec("float", 0.005, 0.5, "s", "ZMP delay T_p, eq. (22)"),
+    "z_c": Spec("float", 0.5, 1.2, "m", "CoM height z_c, eq. (23)"),
+    "k_c": Spec("float", 0.0, 50.0, "1/s", "chest posture gain k_C, eqs. (1)-(2)"),
+    "t_c": Spec("float", 0.05, 100.0, "s", "chest posture time constant T_C, eqs. (1)-(2)"),
+    "foot_d_r_roll": Spec("float", 10.0, 1e5, "N m s/rad", "right foot damping D, roll (eq. 16)"),
+    "foot_d_r_pitch": Spec("float", 10.0, 1e5, "N m s/rad", "right foot damping D, pitch (eq. 17)"),
+    "foot_d_l_roll": Spec("float", 10.0, 1e5, "N m s/rad", "left foot damping D, roll (eq. 16)"),
+    "foot_d_l_pitch": Spec("float", 10.0, 1e5, "N m s/rad", "left foot damping D, pitch (eq. 17)"),
+    "foot_t_r_roll": Spec("float", 0.01, 100.0, "s", "right foot time constant T, roll (eq. 14)"),
+    "foot_t_r_pitch": Spec("float", 0.01, 100.0, "s", "right foot time constant T, pitch (eq. 14)"),
+    "foot_t_l_roll": Spec("float", 0.01, 100.0, "s", "left foot time constant T, roll (eq. 14)"),
+    "foot_t_l_pitch": Spec("float", 0.01, 100.0, "s", "left foot time constant T, pitch (eq. 14)"),
+    "foot_t_standing": Spec(
+        "float", 0.05, 1000.0, "s", "time constant T of a foot on the ground while the pattern stands still (eq. 14)"
+    ),
+    "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
+    "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
+    "stabilizer": Spec("bool", doc="stabilizer on (false: the pattern is played open loop)"),
+    "distribute_measured": Spec("bool", doc="eq. (9) with the measured foot forces (false: with the targets)"),
+    "law": Spec(
+        "choice", doc="CoM/ZMP law: eq. (26) tracking or eq. (24) step response", choices=("tracking", "step_response")
+    ),
+    "k_p": Spec("float", -20.0, 20.0, "", "eq. (24) position gain (Fig. 9: -2.67)"),
+    "k_d": Spec("float", -5.0, 5.0, "s", "eq. (24) velocity gain (Fig. 9: -0.34)"),
+    "p_aux_x": Spec("float", -0.05, 0.05, "m", "eq. (24) auxiliary ZMP step, x"),
+    "p_aux_y": Spec("float", -0.05, 0.05, "m", "eq. (24) auxiliary ZMP step, y"),
+    "tilt_rad": Spec("float", 0.05, 1.5, "rad", "fallen above this pelvis tilt", "thresholds"),
+    "capture_point_m": Spec("float", 0.0, 1.0, "m", "fallen when the capture point is this far outside", "thresholds"),
+    "landing": Spec("bool", doc="landing and ground-height adaptation", group="landing", field="enabled"),
+}
+
+
+class ParamError(ValueError):
+    """A parameter set that is rejected; the message is the reason."""
+
+
+@dataclass(frozen=True)
+class ParamSet:
+    gains: Gains
+    thresholds: Thresholds
+    landing: LandingParams
+
+
+def _holder(ps: ParamSet, group: str) -> Any:
+    return {"gains": ps.gains, "thresholds": ps.thresholds, "landing": ps.landing}[group]
+
+
+def get_params(ps: ParamSet) -> dict[str, Any]:
+    """All parameters as JSON-ready values."""
+    out: dict[str, Any] = {}
+    for name, spec in SPECS.items():
+        v = getattr(_holder(ps, spec.group), spec.field or name)
+        out[name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def describe() -> dict[str, Any]:
+    """Types, ranges and units of every parameter (for UIs)."""
+    return {
+        n: {
+            "kind": s.kind,
+            "min": s.lo if math.isfinite(s.lo) else None,
+            "max": s.hi if math.isfinite(s.hi) else None,
+            "unit": s.unit,
+            "doc": s.doc,
+            "choices": list(s.choices) or None,
+        }
+        for n, s in SPECS.items()
+    }
+
+
+def _num(name: str, v: Any, spec: Spec) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ParamError(f"{name}: expected a number, got {type(v).__name__} {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ParamError(f"{name}: must be finite, got {v!r}")
+    if not spec.lo <= x <= spec.hi:
+        raise ParamError(f"{name}: {x:g} is out of range [{spec.lo:g}, {spec.hi:g}] {spec.unit}".rstrip())
+    return x
+
+
+def validate_ranges(current: ParamSet, request: Any) -> ParamSet:
+    """The parameter set after applying ``request`` (dict name -> value), checked
+    for names, types, finiteness and ranges only; raises :class:`ParamError`.
+
+    The controller adds the closed-loop stability rule
+    (:func:`controller.params.validate_set`)."""
+    if not isinstance(request, dict):
+        raise ParamError(f"a set must be a JSON object of name -> value, got {type(request).__name__}")
+    if not request:
+        raise ParamError("empty set")
+    unknown = [k for k in request if k not in SPECS]
+    if unknown:
+        raise ParamError(f"unknown parameter(s): {', '.join(map(str, unknown))}")
+    changes: dict[str, dict[str, Any]] = {"gains": {}, "thresholds": {}, "landing": {}}
+    for name, v in request.items():
+        spec = SPECS[name]
+        if spec.kind == "bool":
+            if not isinstance(v, bool):
+                raise ParamError(f"{name}: expected true or false, got {v!r}")
+            val: Any = v
+        elif spec.kind == "choice":
+            if v not in spec.choices:
+                raise ParamError(f"{name}: must be one of {list(spec.choices)}, got {v!r}")
+            val = v
+        elif spec.kind == "vec3":
+            if v is None and name == "K":
+                val = None
+            else:
+                if not isinstance(v, list | tuple) or len(v) != 3:
+                    raise ParamError(f"{name}: expected a list of 3 numbers, got {v!r}")
+                val = tuple(_num(f"{name}[{i}]", x, spec) for i, x in enumerate(v))
+        else:
+            val = _num(name, v, spec)
+        changes[spec.group][spec.field or name] = val
+    g = changes["gains"]
+    if "poles" in g and "K" not in g:
+        g["K"] = None  # new poles: K follows them
+    new = ParamSet(
+        replace(current.gains, **g),
+        replace(current.thresholds, **changes["thresholds"]),
+        replace(current.landing, **changes["landing"]),
+    )
+    return new
+
+
+assert set(f.name for f in fields(Gains)) >= {s.field or n for n, s in SPECS.items() if s.group == "gains"}

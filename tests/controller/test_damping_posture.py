@@ -1,0 +1,149 @@
+"""Damping control (14), chest posture (1)-(3), foot torque (15)-(17), force difference (18)-(21)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.posture_force.chest_posture import ChestParams, ChestState, chest_posture_step, modified_chest_rotation
+from controller.posture_force.damping import damping_step, damping_step_scalar
+from controller.posture_force.foot_torque import (
+    FootTorqueParams,
+    FootTorqueState,
+    foot_torque_step,
+    modified_foot_rotation,
+)
+from controller.posture_force.force_difference import (
+    ForceDiffParams,
+    ankle_heights,
+    force_difference_step,
+    modified_pelvis_rotation,
+    pelvis_roll,
+)
+from liptrack.maths.rotations import rpy, rpy_of
+
+DT = 0.005
+
+
+def test_damping_step_response_time_constant():
+    """Constant error e: delta -> T e / D with time constant T (eq. 14)."""
+    D, T, e = 50.0, 0.2, 3.0
+    d = 0.0
+    trace = []
+    for _ in range(1000):
+        d = damping_step_scalar(d, e, 0.0, D, T, DT)
+        trace.append(d)
+    final = T * e / D
+    assert d == pytest.approx(final, rel=1e-9)
+    n_T = round(T / DT)  # after one time constant: 63.2 %
+    assert trace[n_T - 1] == pytest.approx((1 - math.exp(-1)) * final, rel=1e-9)
+    assert trace[3 * n_T - 1] == pytest.approx((1 - math.exp(-3)) * final, rel=1e-9)
+
+
+def test_damping_returns_to_neutral_with_T():
+    d = damping_step_scalar(0.1, 0.0, 0.0, 10.0, 0.1, 0.1)
+    assert d == pytest.approx(0.1 * math.exp(-1))
+
+
+def test_damping_vectorised_matches_scalar():
+    v = damping_step(
+        np.array([0.1, -0.2]), np.array([1.0, 2.0]), np.array([0.5, 0.0]), np.array([10, 20]), np.array([0.1, 0.3]), DT
+    )
+    assert v[0] == pytest.approx(damping_step_scalar(0.1, 1.0, 0.5, 10, 0.1, DT))
+    assert v[1] == pytest.approx(damping_step_scalar(-0.2, 2.0, 0.0, 20, 0.3, DT))
+
+
+def test_chest_posture_corrects_a_forward_lean():
+    p = ChestParams(k_c=2.0, t_c=0.5)
+    s = ChestState()
+    for _ in range(1000):  # chest stuck 0.05 rad pitched forward of its reference
+        s = chest_posture_step(s, 0.0, 0.0, 0.01, 0.05, p, DT)
+    # steady state of eqs. (1)-(2): k_C T_C (ref - meas)
+    assert s.dpitch == pytest.approx(-0.05 * 2.0 * 0.5, rel=1e-3)
+    assert s.droll == pytest.approx(-0.01, rel=1e-3)
+    R = modified_chest_rotation(np.eye(3), s)  # eq. (3)
+    roll, pitch, yaw = rpy_of(R)
+    assert pitch == pytest.approx(s.dpitch) and roll == pytest.approx(s.droll) and yaw == pytest.approx(0)
+
+
+def test_chest_closed_loop_follows_reference():
+    """On a chest that tilts as commanded, the loop removes a disturbance offset."""
+    p = ChestParams(k_c=5.0, t_c=10.0)
+    s = ChestState()
+    offset = 0.04  # e.g. a compliance tilting the chest
+    for _ in range(2000):
+        pitch = s.dpitch + offset
+        s = chest_posture_step(s, 0.0, 0.0, 0.0, pitch, p, DT)
+    assert abs(s.dpitch + offset) < 0.04 * 0.1
+
+
+def test_foot_torque_sign_and_steady_state():
+    """A foot whose reaction torque is below its target tilts so as to raise it.
+
+    Turning a foot by -dphi about x loads its +y edge, which raises the reaction
+    torque about x; the controller therefore goes negative for a positive
+    torque error, and positive dtheta for a positive pitch torque error.
+    """
+    p = FootTorqueParams(d_r=(100.0, 200.0), t_r=(0.2, 0.2), d_l=(100.0, 100.0), t_l=(0.1, 0.1))
+    s = FootTorqueState()
+    for _ in range(400):
+        s = foot_torque_step(s, np.array([2.0, 4.0]), np.zeros(2), np.zeros(2), np.zeros(2), p, DT)
+    assert s.r[0] == pytest.approx(-0.2 * 2.0 / 100.0, rel=1e-4)
+    assert s.r[1] == pytest.approx(-0.2 * 4.0 / 200.0, rel=1e-4)
+    assert s.l == (0.0, 0.0)
+    R = modified_foot_rotation(np.eye(3), *s.r)
+    assert np.allclose(R, rpy(s.r[0], s.r[1], 0))
+
+
+def test_foot_torque_on_a_compliant_foot_converges_to_the_target():
+    """Plant: reaction torque = -k (foot tilt) (a springy contact); the loop drives it to the target."""
+    p = FootTorqueParams(d_r=(20.0, 20.0), t_r=(100.0, 100.0), d_l=(20.0, 20.0), t_l=(100.0, 100.0))
+    k = 2000.0
+    s = FootTorqueState()
+    target = np.array([5.0, -3.0])
+    for _ in range(2000):
+        meas = -k * np.array(s.r)
+        s = foot_torque_step(s, target, meas, np.zeros(2), np.zeros(2), p, DT)
+    assert np.allclose(-k * np.array(s.r), target, rtol=0.02)
+
+
+def test_foot_torque_clamped():
+    p = FootTorqueParams(limit_rad=0.1)
+    s = FootTorqueState()
+    for _ in range(1000):
+        s = foot_torque_step(s, np.array([1e4, 1e4]), np.zeros(2), np.zeros(2), np.zeros(2), p, DT)
+    assert max(abs(v) for v in s.r) <= 0.1
+
+
+def test_force_difference_and_realisations():
+    p = ForceDiffParams(d=5000.0, t=0.2)
+    z = 0.0
+    # target: more on the left (f_L^d - f_R^d = 100 N), measured equal
+    for _ in range(400):
+        z = force_difference_step(z, 160.0, 260.0, 210.0, 210.0, p, DT)
+    assert z == pytest.approx(0.2 * 100.0 / 5000.0, rel=1e-3)  # z_ctrl > 0: lengthen the left leg
+    zr, zl = ankle_heights(0.0, 0.0, z)  # eqs. (19)-(20)
+    assert zr == pytest.approx(z / 2) and zl == pytest.approx(-z / 2)
+    phi = pelvis_roll(z, 0.16)  # eq. (21)
+    assert phi == pytest.approx(z / 0.16)
+    R = modified_pelvis_rotation(np.eye(3), phi)
+    left_hip = R @ np.array([0, 0.08, 0])
+    right_hip = R @ np.array([0, -0.08, 0])
+    assert left_hip[2] - right_hip[2] == pytest.approx(0.16 * math.sin(phi))  # left hip up: left leg longer
+    # single support: decays to neutral
+    for _ in range(400):
+        z = force_difference_step(z, 0.0, 421.0, 0.0, 421.0, p, DT, double_support=False)
+    assert abs(z) < 1e-5
+
+
+def test_foot_on_ground_uses_its_own_time_constant():
+    """A foot in the air returns to neutral with T; standing on the ground with t_standing."""
+    from controller.posture_force.foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step
+
+    p = FootTorqueParams(d_r=(150.0, 150.0), t_r=(0.5, 0.5), d_l=(150.0, 150.0), t_l=(0.5, 0.5), t_standing=5.0)
+    st = FootTorqueState(r=(0.1, -0.1), l=(0.1, -0.1))
+    z = np.zeros(3)
+    for _ in range(200):  # 1 s, zero torque error
+        st = foot_torque_step(st, z, z, z, z, p, 0.005, standing=(True, False))
+    np.testing.assert_allclose(st.r, (0.1 * np.exp(-1 / 5.0), -0.1 * np.exp(-1 / 5.0)), rtol=1e-9)
+    np.testing.assert_allclose(st.l, (0.1 * np.exp(-1 / 0.5), -0.1 * np.exp(-1 / 0.5)), rtol=1e-9)

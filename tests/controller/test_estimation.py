@@ -1,0 +1,168 @@
+"""Attitude Kalman filter, ground frame (Fig. 8), ZMP measurement, CoM estimator."""
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.estimation.attitude_kf import AttitudeParams, attitude_init, attitude_step
+from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
+from controller.estimation.ground_frame import GroundFrame, GroundTrack, ground_frame, relative
+from controller.estimation.zmp_measure import FootSensorGeometry, foot_cop, sole_wrench, zmp_of_wrenches
+from liptrack.maths.rotations import exp_so3, rot_z, rpy, rpy_of
+
+DT = 0.005
+G = 9.81
+
+
+def imu_reading(R, w_body, lin_acc_world=(0.0, 0.0, 0.0)):
+    accel = R.T @ (np.array([0, 0, G]) + np.asarray(lin_acc_world))
+    return np.asarray(w_body, float), accel
+
+
+def test_kf_converges_from_wrong_initial_attitude():
+    """Standing still (at rest: the accelerometer is trusted), a wrong start and
+    a gyro bias are both corrected."""
+    rng = np.random.default_rng(1)
+    R_true = rpy(0.08, -0.12, 0.3)
+    p = AttitudeParams()
+    s = attitude_init(np.array([0, 0, G]), p)  # believes it is level
+    bias = np.array([0.01, -0.008, 0.004])
+    for _ in range(int(20 / DT)):
+        gyro, acc = imu_reading(R_true, np.zeros(3))
+        s = attitude_step(s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p, at_rest=True)
+    r, pch, _ = rpy_of(s.rot)
+    assert r == pytest.approx(0.08, abs=0.005) and pch == pytest.approx(-0.12, abs=0.005)
+    assert s.bias[:2] == pytest.approx(bias[:2], abs=0.003)
+
+
+@pytest.mark.parametrize("hint", [False, True])
+def test_kf_tracks_a_tilting_body_with_horizontal_accelerations(hint):
+    """A body rocking in roll and pitch (0.1 rad at 1 Hz, 0.06 rad at 0.7 Hz) and
+    turning, while its pelvis accelerates horizontally as in walking (0.8 m/s^2
+    peaks, which tilt the accelerometer's "up" by up to 0.08 rad), with a gyro
+    bias. Error after 4 s: a fraction of that tilt without help, and tiny when
+    the expected acceleration is given (the controller gives the LIPM's).
+    As in the controller, 2 s at rest first calibrate the filter."""
+    rng = np.random.default_rng(2)
+    p = AttitudeParams()
+    R = np.eye(3)
+    s = attitude_init(np.array([0, 0, G]), p)
+    bias = np.array([0.002, -0.001, 0.0015])
+    errs = []
+    for _ in range(int(2 / DT)):
+        gyro, acc = imu_reading(R, np.zeros(3))
+        s = attitude_step(s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p, at_rest=True)
+    for k in range(int(12 / DT)):
+        t = k * DT
+        roll = 0.1 * math.sin(2 * math.pi * 1.0 * t)
+        pitch = 0.06 * math.sin(2 * math.pi * 0.7 * t + 0.5)
+        R_next = rpy(roll, pitch, 0.2 * t)
+        w = _log(R.T @ R_next) / DT
+        acc_world = np.array([0.8 * math.sin(2 * math.pi * 0.9 * t), 0.5 * math.sin(2 * math.pi * 0.45 * t), 0.0])
+        gyro, acc = imu_reading(R_next, w, acc_world)
+        s = attitude_step(
+            s, gyro + bias + rng.normal(0, 0.005, 3), acc + rng.normal(0, 0.05, 3), DT, p, acc_world if hint else None
+        )
+        R = R_next
+        if t > 4:
+            er, ep, _ = rpy_of(s.rot)
+            errs.append(max(abs(er - roll), abs(ep - pitch)))
+    if hint:
+        assert max(errs) < 0.004
+    else:
+        assert max(errs) < 0.025
+        assert np.mean(errs) < 0.01
+
+
+def _log(R):
+    c = (np.trace(R) - 1) / 2
+    th = math.acos(max(-1.0, min(1.0, c)))
+    if th < 1e-12:
+        return np.zeros(3)
+    return th / (2 * math.sin(th)) * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+
+
+def test_exp_log_roundtrip():
+    w = np.array([0.3, -0.2, 0.1])
+    assert np.allclose(_log(exp_so3(w)), w)
+
+
+def test_ground_frame_single_and_double_support():
+    pr, pl = np.array([0.1, -0.08, 0.0]), np.array([0.3, 0.1, 0.02])
+    Rr, Rl = rot_z(0.2), rot_z(-0.4)
+    g = ground_frame("right", pr, Rr, pl, Rl)
+    assert np.allclose(g.origin, pr) and g.yaw == pytest.approx(0.2)
+    g = ground_frame("left", pr, Rr, pl, Rl)
+    assert np.allclose(g.origin, pl) and g.yaw == pytest.approx(-0.4)
+    g = ground_frame("double", pr, Rr, pl, Rl)
+    assert np.allclose(g.origin, 0.5 * (pr + pl)) and g.yaw == pytest.approx(-0.1)
+    # average heading across +-pi
+    g = ground_frame("double", pr, rot_z(3.1), pl, rot_z(-3.1))
+    assert abs(abs(g.yaw) - math.pi) < 1e-9
+    # a tilted foot: heading of its x axis
+    g = ground_frame("right", pr, rot_z(0.5) @ rpy(0.1, 0.2, 0), pl, Rl)
+    assert g.yaw == pytest.approx(0.5, abs=1e-9)
+
+
+def test_ground_frame_conversions_and_jumps():
+    g = GroundFrame(np.array([1.0, 2.0, 0.0]), math.pi / 2)
+    p = np.array([1.0, 3.0, 0.5])
+    q = g.to_local(p)
+    assert np.allclose(q, [1.0, 0.0, 0.5])
+    assert np.allclose(g.to_parent(q), p)
+    assert np.allclose(g.vec_to_local(np.array([0.0, 1.0, 0.0])), [1, 0, 0])
+    # a walk: frames of successive footholds; the track maps each local point back
+    frames = [GroundFrame(np.array([0.2 * k, (-1) ** k * 0.08, 0.0]), 0.1 * k) for k in range(6)]
+    track = GroundTrack()
+    for a, b in zip(frames, frames[1:]):
+        track.jump(a, b)
+        pt = np.array([0.05, 0.01, 0.0])
+        assert np.allclose(track.to_track(pt), frames[0].to_local(b.to_parent(pt)))
+    assert track.jumps == 5
+    rel = relative(frames[0], frames[1])
+    assert np.allclose(frames[0].to_parent(rel.origin), frames[1].origin)
+
+
+def test_sole_wrench_removes_sole_weight_and_moves_to_foot_point():
+    geom = FootSensorGeometry(sole_mass=0.5, sole_com=(0.02, 0.0, -0.03), sole_point=(0.0, 0.0, -0.04))
+    # ground reaction of 200 N at a CoP 3 cm ahead, 1 cm left of the foot point
+    fz, cop = 200.0, np.array([0.03, 0.01, -0.04])
+    f_g = np.array([0, 0, fz])
+    w = np.array([0, 0, -0.5 * G])
+    f_s = f_g + w  # on the ankle: ground reaction minus the sole's weight
+    t_s = np.cross(cop, f_g) + np.cross(np.array(geom.sole_com), w)  # about the sensor origin
+    f, t = sole_wrench(np.concatenate([f_s, t_s]), np.eye(3), geom)
+    assert np.allclose(f, f_g)
+    assert np.allclose(foot_cop(f, t), cop[:2])
+
+
+def test_zmp_of_two_feet():
+    pr, pl = np.array([0.0, -0.08, 0.0]), np.array([0.0, 0.08, 0.0])
+    fr, fl = np.array([0, 0, 300.0]), np.array([0, 0, 100.0])
+    z, fz = zmp_of_wrenches([pr, pl], [fr, fl], [np.zeros(3), np.zeros(3)])
+    assert fz == 400 and np.allclose(z, [0.0, (-0.08 * 300 + 0.08 * 100) / 400])
+    assert zmp_of_wrenches([pr], [np.array([0, 0, 3.0])], [np.zeros(3)])[0] is None
+
+
+def test_com_estimator_recovers_velocity_of_a_pendulum():
+    p = ComEstimatorParams()
+    est = ComEstimator(p)
+    w2 = p.g / p.z_c
+    rng = np.random.default_rng(0)
+    c, v, zmp = np.array([0.0, 0.0]), np.array([0.1, -0.05]), np.array([0.02, -0.01])
+    s = ComEstimator.init(c + rng.normal(0, 0.002, 2))
+    errs = []
+    for k in range(300):
+        a = w2 * (c - zmp)
+        c, v = c + v * DT + 0.5 * a * DT**2, v + a * DT
+        s = est.step(s, c + rng.normal(0, 0.002, 2), zmp + rng.normal(0, 0.003, 2))
+        if k > 100:
+            errs.append(np.abs(s[1] - v).max())
+    assert np.mean(errs) < 0.02
+
+
+def test_reframe_state():
+    s = np.array([[0.3, 0.1], [0.2, 0.0]])
+    out = reframe(s, np.array([0.3, 0.0]), math.pi / 2)
+    assert np.allclose(out[0], [0.1, 0.0]) and np.allclose(out[1], [0.0, -0.2])

@@ -1,0 +1,207 @@
+"""The tick pipeline and the controller core, in-process against the emulator
+(no network): state machine, standing, fall detection, recorded-input replay."""
+
+import numpy as np
+import pytest
+
+from controller.daemon import Core
+from liptrack import wire
+from liptrack.config import Config
+from simrobot.emulator import Emulator
+
+
+def closed_loop(core, emu, seconds, until=None):
+    for _ in range(int(seconds / 0.005)):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        cmd = core.step(s)
+        emu.set_command(cmd)
+        emu.step()
+        if until is not None and until(core):
+            break
+    return emu.truth()
+
+
+@pytest.fixture(scope="module")
+def stood_up(kin):
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    states = []
+    for _ in range(int(4.0 / 0.005)):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        if not states or states[-1] != core.state:
+            states.append(core.state)
+    return core, emu, states
+
+
+def test_states_idle_calibrating_standing(stood_up):
+    core, emu, states = stood_up
+    assert states == ["calibrating", "standing"]
+    ev = [e[0] for e in core.events]
+    assert "calibrated" in ev
+    tr = emu.truth()
+    assert tr.base_pos[2] > 0.85 and abs(tr.base_pos[0]) < 0.02
+
+
+def test_standing_keeps_zmp_and_com_on_reference(stood_up):
+    core, emu, _ = stood_up
+    errs = []
+    for _ in range(400):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        L = core.stab.log
+        errs.append(np.hypot(*(np.asarray(L["com"]) - np.asarray(L["com_ref"]))))
+    assert np.mean(errs) < 0.01  # within 1 cm standing
+    assert core.state == "standing"
+
+
+def test_commands_are_finite_and_within_limits(stood_up, kin):
+    core, emu, _ = stood_up
+    for _ in range(50):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        cmd = core.step(s)
+        assert cmd.shape == (wire.NUM_JOINTS,) and np.all(np.isfinite(cmd))
+        assert np.all(cmd >= kin.lower - 1e-9) and np.all(cmd <= kin.upper + 1e-9)
+        emu.set_command(cmd)
+        emu.step()
+
+
+def test_fall_detected_and_command_held(kin):
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.5)
+    assert core.state == "standing"
+    emu.schedule_push(np.array([0.0, 600.0, 0.0]), 0.15)  # 90 N s sideways: far beyond recovery
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "fallen")
+    assert core.state == "fallen" and core.reason
+    held = core.last_cmd.copy()
+    for _ in range(20):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        assert np.array_equal(core.step(s), held)
+        emu.step()
+    with pytest.raises(ValueError, match="fallen"):
+        core.request_start("walk", None, None, None)
+    core.reset()
+    assert core.state == "idle"
+
+
+def test_recorded_inputs_replay_identically(kin):
+    """The pipeline is a function of its inputs: replaying recorded sensors gives the same commands."""
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    rec, cmds = [], []
+    for _ in range(700):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        c = core.step(s)
+        rec.append(s)
+        cmds.append(c.copy())
+        emu.set_command(c)
+        emu.step()
+    core2 = Core(cfg, kin)
+    for s, c in zip(rec, cmds):
+        core2.last_tick = s.tick
+        assert np.array_equal(core2.step(s), c)
+
+
+def test_open_loop_switch(kin):
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0)
+    core.set_params({"stabilizer": False})
+    s = emu.sensors()
+    core.last_tick = s.tick
+    cmd = core.step(s)
+    assert np.allclose(cmd, core.stand_ref.joints)  # the pattern, unmodified
+
+
+def test_pattern_generated_while_ticking_is_sound(kin, tmp_path, monkeypatch):
+    """A pattern generated in the daemon's pattern thread while the tick thread
+    runs the stabilizer is the same as one generated alone (a shared Pinocchio
+    model once corrupted it: the walk's last step broke the LIPM equation by 0.5 m)."""
+    from controller.motion.pattern import builtin
+    from controller.motion.pattern_io import lipm_error
+
+    monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path))  # force generation
+    cfg = Config()
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "standing")
+    core.request_start("walk", None, None, {"steps": 3})
+    closed_loop(core, emu, 30.0, until=lambda c: c.state == "walking")
+    assert core.state == "walking", core.events[-3:]
+    alone = builtin("walk", kin, steps=3)
+    assert lipm_error(core.pattern) < 0.05
+    np.testing.assert_allclose(core.pattern.joints, alone.joints, atol=1e-6)
+    np.testing.assert_allclose(core.pattern.com, alone.com, atol=1e-9)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("terrain", ["slope:3", "rough:0.01:2"])
+def test_flat_pattern_on_slope_and_pavement(kin, terrain):
+    """Section V-C: the flat-ground pavement pattern on a 3 degree slope and on
+    1 cm pavement, without knowledge of the ground: no fall, and on the slope
+    the ankle pitch control shows the slope (Fig. 18b: toes up, about 3 deg)."""
+    from dataclasses import replace
+
+    cfg = Config()
+    cfg = replace(cfg, sim=replace(cfg.sim, terrain=terrain))
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "standing")
+    core.request_start("pavement", None, None, {"steps": 9})
+    closed_loop(core, emu, 30.0, until=lambda c: c.state == "walking")
+    pitch = []
+    for _ in range(int(core.pattern.duration / 0.005) + 200):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        L = core.stab.log
+        if L["support"] in ("right", "left"):
+            pitch.append(L["foot_r" if L["support"] == "right" else "foot_l"][1])
+        assert core.state != "fallen", core.reason
+    tr = emu.truth()
+    assert core.state == "standing" and tr.base_pos[0] > 1.5 and tr.base_pos[2] > 0.8
+    if terrain.startswith("slope"):
+        assert np.degrees(np.percentile(pitch, 5)) < -2.0  # foot fitted to the slope (toes up)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("seed,start_tick", [(2, 799), (6, 799), (7, 813)])
+def test_ten_step_walk_over_seeds(kin, seed, start_tick):
+    """Issue 5: the 10-step walk (0.265 m, 1.1 s) on flat ground with the default
+    sensor noise, no fall, over several seeds and start times (the noise each
+    step sees). These are runs that fell when a support foot kept the long
+    standing T of eq. (14) while walking (its damping outputs drifted)."""
+    from dataclasses import replace
+
+    from controller.motion.pattern_io import builtin_cached
+
+    pat = builtin_cached("walk", kin)
+    cfg = Config()
+    cfg = replace(cfg, sim=replace(cfg.sim, seed=seed))
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    for _ in range(start_tick + int(pat.duration / 0.005) + 200):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        if s.tick == start_tick:
+            core.queued, core.queued_name = ("file", pat), "walk"
+        emu.set_command(core.step(s))
+        emu.step()
+        assert core.state != "fallen", (seed, s.tick, core.reason)
+    tr = emu.truth()
+    assert core.state == "standing" and tr.base_pos[0] > 2.2 and tr.base_pos[2] > 0.8
+    assert [e for e in core.events if e[0] == "pattern_start"]

@@ -1,0 +1,190 @@
+"""Dashboard logic (unit) and end to end in headless Chromium (issue 7)."""
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+
+import msgspec
+import numpy as np
+import pytest
+from wire_samples import sample
+
+from dashboard.state import PLOTS, History, Live, ParamForm, pick, poles_text, status_markdown
+from liptrack import wire
+
+
+def tele(**kw):
+    t = sample(wire.Telemetry)
+    for k, v in kw.items():
+        setattr(t, k, v)
+    return t
+
+
+def test_pick_and_history_series():
+    t = tele(com=[0.3, -0.1], zmp_meas=None)
+    assert pick(t, "com.1") == -0.1 and math.isnan(pick(t, "zmp_meas.0"))
+    h = History(window_s=1.0, decimate=1)
+    for k in range(300):
+        h.add(tele(t=k * 0.005, com=[k * 0.001, 0.0]))
+    cols = h.series("sagittal")
+    assert len(cols) == 1 + len(PLOTS["sagittal"][1])
+    assert len(cols[0]) == h.n and cols[0][-1] == pytest.approx(299 * 0.005)  # rolling window
+    assert cols[1][-1] == pytest.approx(0.299)
+
+
+def test_status_markdown_shows_state_and_services():
+    live = Live()
+    live.on_tele(tele(state="fallen", reason="pelvis tilt 40 deg", late_ticks=3))
+    live.alive = {"sim": True, "ctrl": True}
+    md = status_markdown(live)
+    assert "fallen: pelvis tilt 40 deg" in md and "late: 3" in md and "sim: up" in md
+
+
+def test_param_form_changes_apply_reject_undo():
+    f = ParamForm()
+    f.load(
+        {
+            "params": {"k_c": 5.0, "poles": [-13.0, -3.0, -3.36], "stabilizer": True},
+            "K": [1, 2, 3],
+            "closed_loop_poles": [-13.0, -3.0, -3.36],
+        }
+    )
+    assert f.changes({"k_c": 5.0, "poles": [-13.0, -3.0, -3.36], "stabilizer": True}) == {}
+    sent = f.changes({"k_c": 3.0, "poles": [-13.0, -3.0, -3.36], "stabilizer": False})
+    assert sent == {"k_c": 3.0, "stabilizer": False}
+    assert f.applied(sent, {"ok": True, "params": {"k_c": 3.0, "poles": [-13, -3, -3.36], "stabilizer": False}})
+    assert f.current["k_c"] == 3.0 and "applied" in f.message
+    assert not f.applied(
+        {"k_c": -1.0}, {"ok": False, "error": "k_c: -1 is out of range", "params": {"k_c": 3.0, "stabilizer": False}}
+    )
+    assert f.current["k_c"] == 3.0 and "rejected: k_c: -1 is out of range" in f.message
+    assert f.undo_set() == {"k_c": 5.0, "stabilizer": True}
+    assert "K = [1.000, 2.000, 3.000]" in poles_text(f.implied)
+
+
+# ---------------------------------------------------------------- end to end
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+
+
+def _have_browser() -> str | None:
+    if not os.path.exists(CHROMIUM):
+        return "Debian's chromium is not installed (apt-get install -y chromium)"
+    try:
+        import playwright  # noqa: F401
+    except ImportError:
+        return "playwright is not installed"
+    return None
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(_have_browser() is not None, reason=_have_browser() or "")
+def test_dashboard_end_to_end(tmp_path):
+    from helpers import Net, client, query, services, spawn, wait_alive
+    from playwright.sync_api import sync_playwright
+
+    from liptrack.lab.run import RunOptions, free_port, run_scenario
+
+    # a short recorded session for the replay part
+    (tmp_path / "sessions").mkdir()
+    rec = run_scenario(RunOptions(scenario="walk", overrides={"steps": 2}, record=str(tmp_path / "sessions/s.mcap")))
+    assert rec.ok, rec.error
+    net = Net()
+    port = free_port()
+    with client(net) as s:
+        # realtime, as people use the dashboard (lockstep would take both cores from the browser)
+        sim = spawn(["simrobot", *net.args, "--mode", "realtime"])
+        ctrl = spawn(["controller", *net.args, "--mode", "realtime"])
+        # a slower refresh than the default 30 Hz: the software-rendered browser shares 2 cores here
+        conf = tmp_path / "dash.toml"
+        conf.write_text("[dashboard]\nrate_hz = 10.0\n")
+        dash = subprocess.Popen(
+            [sys.executable, "-m", "dashboard", *net.args, "--port", str(port), "--config", str(conf)],
+            cwd=tmp_path,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+        )
+        with services(sim, ctrl, dash):
+            wait_alive(s, net.keys.alive_ctrl)
+            wait_alive(s, net.keys.alive_dashboard)
+            with sync_playwright() as pw:
+                b = pw.chromium.launch(
+                    executable_path=CHROMIUM,
+                    args=[
+                        "--headless",
+                        "--no-sandbox",
+                        "--disable-gpu",
+                        "--no-first-run",
+                        "--disable-background-networking",
+                        "--disable-component-update",
+                        "--disable-sync",
+                    ],
+                )
+                page = b.new_page(viewport={"width": 1000, "height": 700})
+                page.goto(f"http://127.0.0.1:{port}/")
+                page.get_by_text("standing").first.wait_for(timeout=60000)
+                page.wait_for_timeout(1500)
+                img = _shot3d(page)
+                center = img[img.shape[0] // 4 : 3 * img.shape[0] // 4, img.shape[1] // 4 : 3 * img.shape[1] // 4]
+                assert len(np.unique(center.reshape(-1, center.shape[-1]), axis=0)) > 50  # not blank
+                # tuning: change k_c in the page, the controller's parameter changes
+                page.get_by_text("Tuning", exact=True).click()
+                box = _input_after(page, "k_c [1/s]")
+                box.fill("3.5")
+                box.press("Enter")
+                page.wait_for_timeout(300)
+                page.get_by_role("button", name="Apply").click()
+                page.get_by_text("applied: k_c").wait_for(timeout=10000)
+                got = msgspec.json.decode(query(s, net.keys.params, None))
+                assert got["params"]["k_c"] == 3.5
+                # a rejected value shows the controller's reason; the control returns to the value in force
+                box.fill("-1")
+                box.press("Enter")
+                page.wait_for_timeout(300)
+                page.get_by_role("button", name="Apply").click()
+                page.get_by_text("out of range").first.wait_for(timeout=10000)
+                page.wait_for_timeout(500)
+                assert float(box.input_value()) == 3.5
+                assert msgspec.json.decode(query(s, net.keys.params, None))["params"]["k_c"] == 3.5
+                # replay: open the session and scrub: the robot moves
+                page.get_by_text("Replay", exact=True).click()
+                page.get_by_role("button", name="Open").click()
+                page.get_by_text("s.mcap").first.wait_for(timeout=30000)
+                t_box = _input_after(page, "Time [s]")
+                t_box.fill("1.0")
+                t_box.press("Enter")
+                page.wait_for_timeout(1500)
+                a = _shot3d(page)
+                t_box.fill(f"{rec.ticks * 0.005 + 3:.1f}")
+                t_box.press("Enter")
+                page.wait_for_timeout(1500)
+                c = _shot3d(page)
+                assert np.mean(np.any(a != c, axis=-1)) > 0.001  # the view changed: the robot moved
+                b.close()
+
+
+def _shot3d(page) -> np.ndarray:
+    """A screenshot of the 3D view (the largest canvas; it animates, so clip the page)."""
+    box = page.evaluate(
+        """() => { let best = null, area = 0;
+                   for (const c of document.querySelectorAll('canvas')) {
+                     const r = c.getBoundingClientRect();
+                     if (r.width * r.height > area) { area = r.width * r.height;
+                       best = {x: r.x, y: r.y, width: r.width, height: r.height}; } }
+                   return best; }"""
+    )
+    return _decode_png(page.screenshot(clip=box, animations="disabled"))
+
+
+def _input_after(page, label):
+    return page.locator(f"label:has-text('{label}')").first.locator("xpath=following::input[not(@type='hidden')][1]")
+
+
+def _decode_png(data: bytes) -> np.ndarray:
+    import io
+
+    import matplotlib.image as mpimg
+
+    return mpimg.imread(io.BytesIO(data), format="png")

@@ -1,0 +1,107 @@
+"""Experiments and benchmarks (issue 8): the maths of the identification, and
+short runs producing well-formed output (benchmarks never fail on timing)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from liptrack.lab.experiments import _model_response, ankle_limit, fit_step_response, step_time, summary_markdown
+
+
+def test_fit_recovers_known_delay_and_damping():
+    # synthetic responses of eqs. (22)-(24): with the commanded k_d, and with
+    # extra realised velocity feedback (k_d -1.2 s instead of -0.34 s)
+    for tp, kd_real in ((0.05, -0.34), (0.12, -1.2)):
+        syn = _model_response(tp, 0.87, 800, -2.67, kd_real, 0.02)
+        f = fit_step_response(np.arange(800) * 0.005, syn[:, 0], syn[:, 2], -2.67, -0.34, 0.02)
+        assert f["T_p_damped_s"] == pytest.approx(tp, rel=1e-3)
+        assert f["k_d_realised_s"] == pytest.approx(kd_real, rel=1e-3)
+        assert f["extra_velocity_gain_s"] == pytest.approx(-0.34 - kd_real, abs=1e-3)
+        assert f["fit_rms_com_damped_m"] < 1e-6
+        assert f["z_c_fit_m"] == pytest.approx(0.87, rel=1e-3)
+        if kd_real == -0.34:
+            assert f["T_p_s"] == pytest.approx(tp, rel=1e-3)
+        else:  # the paper's model with the commanded k_d cannot fit it
+            assert f["fit_rms_com_m"] > 1e-4
+
+
+def test_step_time_is_when_the_parameters_changed():
+    ts = np.arange(1000) * 0.005
+    version = np.where(ts >= 2.06, 2, 1)
+    assert step_time(ts, version, 2.0) == pytest.approx(2.06)
+    assert step_time(ts, np.ones(1000, int), 2.0) == 2.0  # never applied: nominal
+
+
+def test_ankle_strategy_limit_matches_field_figure():
+    # M omega d with d about 0.1 m: about 14 N s
+    assert 13.0 < ankle_limit("backward") < 16.0
+    assert ankle_limit("sideways") > ankle_limit("forward") > ankle_limit("backward")
+
+
+def test_summary_markdown_lists_every_experiment():
+    figs = {
+        "push-sweep": {
+            "push_duration_s": 0.1,
+            "walking_phase": "x",
+            "resolution_ns": 1.0,
+            "table": [
+                {
+                    "condition": "standing",
+                    "direction": "forward",
+                    "stabilizer_on_ns": 20.0,
+                    "stabilizer_off_ns": 10.0,
+                    "ankle_limit_ns": 16.0,
+                    "on_over_limit": 1.25,
+                }
+            ],
+        }
+    }
+    syn = _model_response(0.1, 0.87, 800, -2.67, -1.0, 0.02)
+    fit = fit_step_response(np.arange(800) * 0.005, syn[:, 0], syn[:, 2], -2.67, -0.34, 0.02)
+    figs["step-response"] = {"k_d": -0.34, "sagittal": fit, "lateral": fit, "suggested_T_p_s": 0.1}
+    md = summary_markdown(figs)
+    assert "| standing | forward | 20.0 | 10.0 | 16.0 | 1.25 |" in md and "push-sweep.png" in md
+    assert "sagittal 100 ms (k_d -1.00 s)" in md and "Suggested T_p: 0.100 s" in md
+
+
+@pytest.mark.integration
+def test_experiment_walk_short_writes_figures_and_plot(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "liptrack.cli", "experiment", "walk", "--short", "--json", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    figs = json.loads(r.stdout)
+    assert figs["fell"] is False and figs["steps_completed"] == 3
+    assert figs["com_rms_m"] < 0.05 and figs["zmp_rms_m"] < 0.15
+    assert (tmp_path / "walk.png").stat().st_size > 10000
+    assert json.loads((tmp_path / "walk.json").read_text())["distance_m"] == pytest.approx(figs["distance_m"])
+    assert (tmp_path / "sessions" / "walk.mcap").exists()
+
+
+@pytest.mark.integration
+def test_bench_short_is_well_formed():
+    r = subprocess.run(
+        [sys.executable, "-m", "liptrack.cli", "bench", "--short", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    b = json.loads(r.stdout)
+    for section, keys in {
+        "controller_compute": ["total_p50_ms", "total_p99_ms", "estimation_p99_ms", "ik_p99_ms", "budget_ms"],
+        "emulator": ["emulator_tick_p50_ms", "mujoco_alone_per_tick_ms"],
+        "lockstep": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
+        "realtime": ["jitter_p99_ms", "latency_p50_ms", "latency_p99_ms", "late_ticks"],
+        "realtime_with_recorder_dashboard": ["jitter_p99_ms", "late_ticks"],
+    }.items():
+        for k in keys:
+            v = b[section][k]
+            assert isinstance(v, int | float) and np.isfinite(v), (section, k, v)
+    assert b["lockstep"]["ok"] is True

@@ -1,0 +1,286 @@
+"""Beyond one machine (issue 9): containers, loopback-only services, namespaces,
+and emulator and controller on two network hosts through a router."""
+
+import contextlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+from helpers import Net, client, spawn, stop, wait_alive
+
+from liptrack import wire
+from liptrack.lab.run import RunOptions, free_port, run_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_compose_file_is_valid():
+    c = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
+    svc = c["services"]
+    assert set(svc) == {"router", "sim", "controller", "recorder", "dashboard", "worker"}
+    assert svc["router"]["image"].startswith("eclipse/zenoh")
+    for name in ("sim", "controller", "recorder", "dashboard", "worker"):
+        s = svc[name]
+        assert s["build"]["dockerfile"] == "docker/Dockerfile" and "router" in s["depends_on"]
+        assert s["environment"]["LIPTRACK_CONNECT"] == "tcp/router:7447"
+        assert s["command"][0] in ("sim", "controller", "record", "dashboard", "worker")
+    assert svc["worker"]["profiles"] == ["batch"]  # batch trials only when asked for
+    assert "sessions:/sessions" in svc["recorder"]["volumes"] and "sessions" in c["volumes"]
+    assert svc["dashboard"]["ports"] == ["127.0.0.1:8080:8080"]
+    assert "LIPTRACK_TOKEN" in svc["dashboard"]["environment"]
+    conf = svc["router"]["volumes"][0].split(":")[0]
+    assert (ROOT / "docker" / conf).resolve().exists()
+    if shutil.which("docker") and subprocess.run(["docker", "compose", "version"], capture_output=True).returncode == 0:
+        r = subprocess.run(
+            ["docker", "compose", "-f", str(ROOT / "docker/compose.yaml"), "config", "-q"],
+            capture_output=True,
+            text=True,
+            env=dict(os.environ, LIPTRACK_TOKEN="x"),
+        )
+        assert r.returncode == 0, r.stderr
+
+
+def test_dockerfile_sane():
+    text = (ROOT / "docker" / "Dockerfile").read_text()
+    assert re.search(r"^USER liptrack$", text, re.M)  # non-root
+    assert re.search(r'^ENTRYPOINT \["liptrack"\]', text, re.M)
+    copied = re.findall(r"^COPY (\S+) ", text, re.M)
+    for src in copied:
+        assert (ROOT / src).exists(), src
+    import tomllib
+
+    packages = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]["include"]
+    for pkg in packages:  # every package pip installs is in the image
+        assert pkg.rstrip("*") in copied, pkg
+    if shutil.which("hadolint"):
+        r = subprocess.run(["hadolint", str(ROOT / "docker/Dockerfile")], capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout
+
+
+def _listening(pid: int) -> list[str]:
+    out = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout
+    return [line.split()[3] for line in out.splitlines() if f"pid={pid}," in line]
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(shutil.which("ss") is None, reason="ss (iproute2) is not installed")
+def test_services_listen_on_loopback_only(tmp_path):
+    net = Net()
+    port = free_port()
+    procs = {
+        "sim": spawn(["simrobot", *net.args]),
+        "controller": spawn(["controller", *net.args]),
+        "recorder": spawn(["liptrack.cli", "record", *net.args, "--out", str(tmp_path / "r.mcap")]),
+        "dashboard": spawn(["dashboard", *net.args, "--port", str(port)]),
+        "router": spawn(["liptrack.cli", "router", "--listen", f"tcp/127.0.0.1:{free_port()}"]),
+        "worker": spawn(["liptrack.cli", "worker", *net.args, "--name", "wl" + net.robot]),
+    }
+    try:
+        with client(net, listen=False) as s:
+            wait_alive(s, net.keys.alive_dashboard, timeout=60)
+            wait_alive(s, net.keys.alive_recorder, timeout=60)
+            wait_alive(s, wire.WorkerKeys("wl" + net.robot).alive, timeout=60)
+            time.sleep(1.0)
+        for name, p in procs.items():
+            addrs = _listening(p.pid)
+            for a in addrs:
+                host = a.rsplit(":", 1)[0].strip("[]")
+                assert host in ("127.0.0.1", "::1"), f"{name} listens on {a}"
+        assert any(_listening(p.pid) for p in procs.values())
+    finally:
+        for p in procs.values():
+            stop(p)
+
+
+@pytest.mark.integration
+def test_two_robots_one_network_no_crosstalk():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    names = ["ra" + uuid.uuid4().hex[:6], "rb" + uuid.uuid4().hex[:6]]
+    results = {}
+    seen: list[str] = []
+    net = Net()
+    net.endpoint = endpoint
+    from liptrack.config import NetworkConfig
+    from liptrack.net import open_session
+
+    with open_session(NetworkConfig(robot=names[0], endpoint=endpoint)) as s:
+        sub = s.declare_subscriber(f"{wire.PREFIX}/{names[0]}/**", lambda smp: seen.append(str(smp.key_expr)))
+
+        def go(name: str) -> None:
+            results[name] = run_scenario(
+                RunOptions(scenario="walk", overrides={"steps": 2}, robot=name, endpoint=endpoint, keep_data=True)
+            )
+
+        th = [threading.Thread(target=go, args=(n,)) for n in names]
+        for t in th:
+            t.start()
+        for t in th:
+            t.join(timeout=400)
+        sub.undeclare()
+    for n in names:
+        r = results[n]
+        assert r.ok and not r.fell and r.steps_completed == 2, (n, r.error)
+        last = r.data["tele"][-1]
+        assert last.stale_sensors == 0 and last.bad_messages == 0 and last.duplicate_sensors < 50
+    assert seen and all(k.startswith(f"{wire.PREFIX}/{names[0]}/") for k in seen)
+
+
+def _can_netns() -> str | None:
+    if os.geteuid() != 0:
+        return "needs root to create network namespaces"
+    if shutil.which("ip") is None:
+        return "needs iproute2 (ip)"
+    r = subprocess.run(["ip", "netns", "add", "lt_probe"], capture_output=True)
+    if r.returncode != 0:
+        return f"cannot create network namespaces here: {r.stderr.decode().strip()}"
+    subprocess.run(["ip", "netns", "del", "lt_probe"], capture_output=True)
+    return None
+
+
+OBSERVER = r"""
+import sys, time, msgspec
+from liptrack import wire
+from liptrack.config import NetworkConfig
+from liptrack.net import open_session
+robot, endpoint = sys.argv[1], sys.argv[2]
+k = wire.Keys(robot)
+ev = []
+with open_session(NetworkConfig(robot=robot, endpoint=endpoint), listen=False) as s:
+    sub = s.declare_subscriber(k.events, lambda smp: ev.append(msgspec.json.decode(smp.payload.to_bytes())))
+    t_end = time.monotonic() + 240
+    started = False
+    while time.monotonic() < t_end:
+        alive = {str(r.ok.key_expr) for r in s.liveliness().get(k.alive_all, timeout=1.0) if r.ok}
+        if not started and {k.alive_sim, k.alive_ctrl} <= alive:
+            for r in s.get(k.ctrl_control, payload=wire.encode(wire.CtrlControlRequest(
+                    op="start", pattern="walk", overrides={"steps": 2})), timeout=5):
+                started = r.ok is not None
+        if any(e["kind"] == "pattern_end" for e in ev):
+            print("WALKED", [e["data"].get("steps") for e in ev if e["kind"] == "pattern_end"][0], flush=True)
+            break
+        if any(e["kind"] == "state" and e["data"].get("state") == "fallen" for e in ev):
+            print("FELL", flush=True)
+            break
+        time.sleep(0.2)
+    sub.undeclare()
+"""
+
+
+@contextlib.contextmanager
+def _two_hosts(subnet: str) -> Iterator[tuple[str, str, Callable[..., subprocess.Popen]]]:
+    """Hosts A (``subnet.1``) and B (``subnet.2``): two Linux network namespaces
+    joined by a veth pair. Yields ``(a, b, run_in)``; ``run_in(ns, *python_args)``
+    starts ``python *python_args`` in a namespace. Everything started is stopped
+    and the namespaces deleted at the end."""
+    tag = uuid.uuid4().hex[:4]
+    a, b = f"lta{tag}", f"ltb{tag}"
+    va, vb = f"va{tag}", f"vb{tag}"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    procs: list[subprocess.Popen] = []
+
+    def ip(*args: str) -> None:
+        subprocess.run(["ip", *args], check=True, capture_output=True)
+
+    def run_in(ns: str, *args: str) -> subprocess.Popen:
+        p = subprocess.Popen(
+            ["ip", "netns", "exec", ns, sys.executable, *args],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        procs.append(p)
+        return p
+
+    ip("netns", "add", a)
+    ip("netns", "add", b)
+    try:
+        ip("link", "add", va, "type", "veth", "peer", "name", vb)
+        ip("link", "set", va, "netns", a)
+        ip("link", "set", vb, "netns", b)
+        ip("-n", a, "addr", "add", f"{subnet}.1/24", "dev", va)
+        ip("-n", b, "addr", "add", f"{subnet}.2/24", "dev", vb)
+        for ns, dev in ((a, va), (b, vb)):
+            ip("-n", ns, "link", "set", dev, "up")
+            ip("-n", ns, "link", "set", "lo", "up")
+        yield a, b, run_in
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        subprocess.run(["ip", "netns", "del", a], capture_output=True)
+        subprocess.run(["ip", "netns", "del", b], capture_output=True)
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
+def test_emulator_and_controller_on_two_hosts_through_a_router():
+    """Two Linux network namespaces joined by a veth pair; the router and the
+    emulator on host A (10.77.0.1), the controller on host B (10.77.0.2)."""
+    with _two_hosts("10.77.0") as (a, b, run_in):
+        router = "tcp/10.77.0.1:7447"
+        robot = "nets" + uuid.uuid4().hex[:4]
+        run_in(a, "-m", "liptrack.cli", "router", "--listen", router)
+        time.sleep(1.0)
+        common = ["--robot", robot, "--endpoint", "tcp/127.0.0.1:7447", "--connect", router, "-q"]
+        run_in(a, "-m", "simrobot", *common, "--mode", "lockstep")
+        run_in(b, "-m", "controller", *common, "--mode", "lockstep")
+        obs = run_in(a, "-c", OBSERVER, robot, router)
+        out, err = obs.communicate(timeout=300)
+        assert "WALKED 2" in out, out + err[-2000:]
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
+def test_push_sweep_trials_on_a_worker_on_another_host(tmp_path):
+    """The router and `liptrack experiment push-sweep --remote --workers 0` on
+    host A, a `liptrack worker` on host B: every trial runs on B, through the
+    router, and the sweep's figures come back to A."""
+    import json
+
+    with _two_hosts("10.78.0") as (a, b, run_in):
+        router = "tcp/10.78.0.1:7447"
+        cli = ("-m", "liptrack.cli")
+        run_in(a, *cli, "router", "--listen", router, "-q")
+        run_in(b, *cli, "worker", "--connect", router, "--name", "hostb", "--slots", "2", "-q")
+        head = run_in(
+            a,
+            *cli,
+            "experiment",
+            "push-sweep",
+            "--short",
+            "--remote",
+            "--connect",
+            router,
+            "--workers",
+            "0",
+            "--wait",
+            "60",
+            "--out",
+            str(tmp_path / "ps"),
+            "--json",
+        )
+        out, err = head.communicate(timeout=600)
+    assert head.returncode == 0, err[-3000:]
+    figs = json.loads(out)
+    assert "worker hostb on" in err
+    # every trial ran on host B
+    assert set(figs["trials_by_worker"]) == {"hostb"} and figs["trials_by_worker"]["hostb"] >= 4
+    standing = next(r for r in figs["table"] if r["condition"] == "standing")
+    walking = next(r for r in figs["table"] if r["condition"] == "walking")
+    assert standing["stabilizer_on_ns"] >= 10.0  # about 23 N s measured with the full sweep
+    assert walking["stabilizer_off_ns"] == 0.0  # open loop, the walk falls without a push

@@ -1,0 +1,258 @@
+"""Faults, bad input and long runs (issue 10): each fault injected, each outcome asserted."""
+
+import os
+import signal
+import time
+
+import msgspec
+import numpy as np
+import pytest
+from helpers import Collector, Net, children, client, query, services, spawn, stop, wait_alive
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from wire_samples import sample
+
+from liptrack import wire
+
+pytestmark = pytest.mark.integration
+
+
+def _system(net, mode="realtime", sim_extra=()):
+    sim = spawn(["simrobot", *net.args, "--mode", mode, *sim_extra])
+    ctrl = spawn(["controller", *net.args, "--mode", mode])
+    return sim, ctrl
+
+
+def test_emulator_killed_noticed_fast_then_resumes():
+    net = Net()
+    with client(net) as s:
+        sim, ctrl = _system(net)
+        with services(sim, ctrl):
+            tele = Collector(s, net.keys.telemetry, wire.Telemetry)
+            events = Collector(s, net.keys.events, wire.Event)
+            before = tele.wait(lambda m: m.state == "standing", timeout=60)
+            t_kill = time.monotonic()
+            stop(sim, signal.SIGKILL)
+            events.wait(lambda e: e.kind == "state" and e.data.get("state") == "no_sensors", timeout=5)
+            detect = time.monotonic() - t_kill
+            assert detect < 0.1, f"noticed after {detect * 1000:.0f} ms"
+            sim2 = spawn(["simrobot", *net.args, "--mode", "realtime"])
+            with services(sim2):
+                back = tele.wait(lambda m: m.reset_count != before.reset_count and m.state == "standing", timeout=60)
+                assert back.state == "standing"  # a fresh start of the robot, the controller not restarted
+                assert ctrl.poll() is None
+
+
+def test_controller_killed_watchdog_holds_and_restart_has_no_jump():
+    net = Net()
+    with client(net) as s:
+        sim, ctrl = _system(net)
+        with services(sim, ctrl):
+            tele = Collector(s, net.keys.telemetry, wire.Telemetry)
+            sim_ev = Collector(s, net.keys.sim_events, wire.Event)
+            tele.wait(lambda m: m.state == "standing", timeout=60)
+            t_kill = time.monotonic()
+            stop(ctrl, signal.SIGKILL)
+            sim_ev.wait(lambda e: e.kind == "watchdog", timeout=5)
+            assert time.monotonic() - t_kill < 0.1 + 0.15  # watchdog_s 0.1 plus delivery
+            truth = Collector(s, net.keys.truth, wire.Truth)
+            time.sleep(0.5)
+            assert truth.snapshot()[-1].base_pos[2] > 0.8  # the servos hold the robot up
+            sens = Collector(s, net.keys.sensors, wire.Sensors)
+            cmds = Collector(s, net.keys.command, wire.Command)
+            ctrl2 = spawn(["controller", *net.args, "--mode", "realtime"])
+            with services(ctrl2):
+                first = cmds.wait(lambda c: True, timeout=60)
+                q = {m.tick: m.q for m in sens.snapshot()}
+                q_at = q.get(first.tick) or sens.snapshot()[-1].q
+                assert np.max(np.abs(np.array(first.q_ref) - np.array(q_at))) < 0.03  # starts where it is
+                tele.wait(lambda m: m.state == "standing" and m.tick > first.tick, timeout=60)
+
+
+def test_network_trouble_counted_and_survived():
+    """5 % drops, 2 +- 1 ms delay, duplicates and reordering on the sensor topic."""
+    net = Net()
+    with client(net) as s:
+        sim, ctrl = _system(
+            net,
+            "lockstep",
+            [
+                "--net-drop",
+                "0.05",
+                "--net-delay",
+                "0.002",
+                "--net-jitter",
+                "0.001",
+                "--net-dup",
+                "0.03",
+                "--net-reorder",
+                "0.03",
+            ],
+        )
+        with services(sim, ctrl):
+            tele = Collector(s, net.keys.telemetry, wire.Telemetry)
+            events = Collector(s, net.keys.events, wire.Event)
+            tele.wait(lambda m: m.state == "standing", timeout=120)
+            r = wire.decode(
+                query(
+                    s,
+                    net.keys.ctrl_control,
+                    wire.encode(wire.CtrlControlRequest(op="start", pattern="walk", overrides={"steps": 3})),
+                ),
+                wire.CtrlControlReply,
+            )
+            assert r.ok
+            end = events.wait(lambda e: e.kind == "pattern_end", timeout=240)
+            # telemetry and events are separate topics: the tick's telemetry may
+            # arrive just after its event, so wait for it rather than take the last
+            last = tele.wait(lambda m: m.tick >= end.tick and m.state != "walking", timeout=10)
+            assert last.state == "standing"
+            assert last.duplicate_sensors > 0 and last.stale_sensors > 0
+            truth = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply)
+            assert truth.ok
+
+
+# ------------------------------------------------------------------ bad input
+valid_sensors = wire.encode(sample(wire.Sensors))
+valid_cmd = wire.encode(sample(wire.Command))
+
+
+def _mutations(valid: bytes):
+    return st.one_of(
+        st.binary(max_size=400),
+        st.integers(1, len(valid) - 1).map(lambda n: valid[:n]),  # truncated JSON
+        st.just(valid.replace(b'"v":1', b'"v":7')),  # wrong schema version
+        st.sampled_from([b'"q":[0.1', b'"tick":', b'"gyro":[']).map(lambda k: valid.replace(k, k + b"1e999,", 1)),
+        st.just(valid.replace(b'"tick":5', b'"tick":"five"')),
+        st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=40).map(
+            lambda xs: msgspec.json.encode({"v": 1, "tick": 3, "q_ref": [x if np.isfinite(x) else 0 for x in xs]})
+        ),
+        st.just(b"{" + b'"a":1,' * 200000 + b'"b":2}'),  # huge
+        st.text(max_size=200).map(str.encode),
+    )
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck))
+@given(
+    bad_sensors=st.lists(_mutations(valid_sensors), min_size=500, max_size=500),
+    bad_cmds=st.lists(_mutations(valid_cmd), min_size=500, max_size=500),
+    bad_queries=st.lists(_mutations(b'{"op":"push","force":[1,2,3],"duration_s":0.1}'), min_size=30, max_size=30),
+)
+def test_fuzz_bus_messages_dropped_counted_never_used(fuzz_system, bad_sensors, bad_cmds, bad_queries):
+    net, s, sim, ctrl, tele = fuzz_system
+    p_s = s.declare_publisher(net.keys.sensors)
+    p_c = s.declare_publisher(net.keys.command)
+    before = tele.snapshot()[-1].bad_messages
+    st0 = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status.bad_messages
+    for n, (a, b) in enumerate(zip(bad_sensors, bad_cmds)):
+        p_s.put(a)
+        p_c.put(b)
+        if n % 5 == 4:
+            # spread over ~0.2 s: the services keep only the newest message of a
+            # topic, so a burst between two of their ticks would be seen only once
+            time.sleep(0.002)
+    for q in bad_queries:
+        if not q.strip():
+            continue  # an empty query is a valid "status" / "get"
+        for key in (net.keys.sim_control, net.keys.ctrl_control, net.keys.params):
+            rep = msgspec.json.decode(query(s, key, q))
+            assert isinstance(rep, dict) and "ok" in rep  # always a clear answer, never a crash
+    time.sleep(0.5)
+    assert sim.poll() is None and ctrl.poll() is None
+    after = tele.snapshot()[-1]
+    assert after.bad_messages > before  # dropped and counted
+    st1 = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status.bad_messages
+    assert st1 > st0
+    assert after.state == "standing"  # never used: the robot is fine
+    p_s.undeclare()
+    p_c.undeclare()
+
+
+@pytest.fixture(scope="module")
+def fuzz_system():
+    net = Net()
+    with client(net) as s:
+        sim, ctrl = _system(net)
+        with services(sim, ctrl):
+            tele = Collector(s, net.keys.telemetry, wire.Telemetry)
+            tele.wait(lambda m: m.state == "standing", timeout=60)
+            yield net, s, sim, ctrl, tele
+
+
+def test_wrong_state_requests_refused():
+    net = Net()
+    with client(net) as s:
+        ctrl = spawn(["controller", *net.args, "--mode", "realtime"])
+        with services(ctrl):
+            wait_alive(s, net.keys.alive_ctrl)
+            rep = wire.decode(
+                query(s, net.keys.ctrl_control, wire.encode(wire.CtrlControlRequest(op="start", pattern="walk"))),
+                wire.CtrlControlReply,
+            )
+            # no emulator: the controller is idle; a walk waits for standing, and says so
+            assert rep.ok or "emulator" in (rep.error or "")
+            rep = wire.decode(
+                query(s, net.keys.ctrl_control, wire.encode(wire.CtrlControlRequest(op="start", pattern="jog"))),
+                wire.CtrlControlReply,
+            )
+            assert not rep.ok and "unknown pattern" in rep.error
+            # nobody serves the emulator's queryable: no reply at all
+            got = list(
+                s.get(net.keys.sim_control, payload=wire.encode(wire.SimControlRequest(op="status")), timeout=1.0)
+            )
+            assert not [r for r in got if r.ok is not None]
+
+
+def test_soak_short():
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "liptrack.cli", "soak", "--minutes", "0.4", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    d = json.loads(r.stdout)
+    assert d["ticks"] > 0.4 * 60 / 0.005 * 0.8  # it ran in real time
+    assert d["sensor_messages_lost"] < 0.01 * d["sensor_messages_seen"]
+    assert d["falls"] == 0
+    assert all(abs(v) < 20 for v in d["memory"].values())
+    assert len(d["actions"]) >= 2
+    cm = d["controller_memory"]  # the controller's own figures, from its status replies
+    assert cm["rss_kb"]["last"] > 50_000 and cm["py_blocks"]["last"] > 10_000
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
+@pytest.mark.parametrize(
+    "command", [["run", "--scenario", "walk"], ["experiment", "walk", "--short", "--out", "{tmp}"]]
+)
+def test_sigterm_stops_the_processes_a_command_started(command, tmp_path):
+    """`liptrack run` / `experiment` killed with SIGTERM stop their emulator,
+    controller and recorder: nothing is left running."""
+    p = spawn(["liptrack.cli", *[c.replace("{tmp}", str(tmp_path)) for c in command]])
+    kids: list[int] = []
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end and len(kids) < 2:
+        kids = children(p.pid)
+        time.sleep(0.2)
+    assert len(kids) >= 2, "the command did not start its processes"
+    time.sleep(2.0)
+    stop(p, signal.SIGTERM, timeout=20.0)
+    assert p.returncode is not None
+    t_end = time.monotonic() + 10
+    alive = kids
+    while alive and time.monotonic() < t_end:
+        alive = [k for k in alive if os.path.exists(f"/proc/{k}") and _state(k) != "Z"]
+        time.sleep(0.2)
+    assert not alive, f"left running: {alive}"
+
+
+def _state(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"

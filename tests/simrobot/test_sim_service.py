@@ -1,0 +1,137 @@
+"""The emulator service over Zenoh (issue 2): both modes, a client driving it,
+the control queryable, the watchdog, clean shutdown."""
+
+import signal
+import time
+
+import numpy as np
+import pytest
+from helpers import Collector, Net, client, query, services, spawn, stop, wait_alive
+
+from liptrack import wire
+
+pytestmark = pytest.mark.integration
+
+
+def drive(session, net, n, q_ref=None, timeout=30.0):
+    """Answer n sensor ticks with a command each (lockstep client)."""
+    sens = Collector(session, net.keys.sensors, wire.Sensors)
+    pub = session.declare_publisher(net.keys.command, express=True)
+    answered = -1
+    t_end = time.monotonic() + timeout
+    got = []
+    hold = q_ref
+    while answered < n - 1 and time.monotonic() < t_end:
+        items = sens.snapshot()
+        if items and items[-1].tick > answered:
+            s = items[-1]
+            if hold is None:
+                hold = list(s.q)  # hold the first posture seen (commanding the measured one sags)
+            q = hold
+            pub.put(wire.encode(wire.Command(tick=s.tick, q_ref=list(q), reset_count=s.reset_count)))
+            answered = s.tick
+            got.append(s)
+        else:
+            time.sleep(0.0005)
+    sens.sub.undeclare()
+    pub.undeclare()
+    return got, sens
+
+
+def test_lockstep_client_drives_robot_and_control_ops():
+    net = Net()
+    sim = spawn(["simrobot", *net.args, "--mode", "lockstep"])
+    with services(sim), client(net, listen=False) as s:
+        wait_alive(s, net.keys.alive_sim)
+        t0 = time.monotonic()
+        got, _ = drive(s, net, 400)
+        wall = time.monotonic() - t0
+        ticks = [m.tick for m in got]
+        assert ticks[:5] == [0, 1, 2, 3, 4] and ticks[-1] == 399  # no tick skipped
+        assert wall < 30
+
+        # control: status, push, terrain, reset, bad request
+        def status() -> wire.SimControlReply:
+            return wire.decode(
+                query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="status"))),
+                wire.SimControlReply,
+            )
+
+        # the query may overtake the last command: wait for the step it triggers
+        t_end = time.monotonic() + 5.0
+        st = status()
+        while st.status.tick < 400 and time.monotonic() < t_end:
+            time.sleep(0.01)
+            st = status()
+        assert st.ok and st.status.mode == "lockstep" and st.status.tick == 400
+        time.sleep(0.3)
+        assert status().status.tick == 400  # lockstep: no command, no step
+        r = wire.decode(
+            query(
+                s,
+                net.keys.sim_control,
+                wire.encode(wire.SimControlRequest(op="push", force=[0, 60, 0], duration_s=0.1)),
+            ),
+            wire.SimControlReply,
+        )
+        assert r.ok
+        truth = Collector(s, net.keys.truth, wire.Truth)
+        drive(s, net, 460)
+        assert any(m.push[1] == 60 for m in truth.snapshot())
+        r = wire.decode(
+            query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="terrain", terrain="slope:3"))),
+            wire.SimControlReply,
+        )
+        assert r.ok and r.status.terrain == "slope:3" and r.status.tick == 0
+        r = wire.decode(
+            query(s, net.keys.sim_control, wire.encode(wire.SimControlRequest(op="terrain", terrain="lava"))),
+            wire.SimControlReply,
+        )
+        assert not r.ok and "lava" in r.error
+        r = wire.decode(query(s, net.keys.sim_control, b"garbage"), wire.SimControlReply)
+        assert not r.ok
+        assert stop(sim, signal.SIGINT) < 2.0
+
+
+def test_realtime_200hz_and_watchdog():
+    net = Net()
+    sim = spawn(["simrobot", *net.args, "--mode", "realtime", "--watchdog", "0.1"])
+    with services(sim), client(net, listen=False) as s:
+        wait_alive(s, net.keys.alive_sim)
+        events = Collector(s, net.keys.sim_events, wire.Event)
+        sens = Collector(s, net.keys.sensors, wire.Sensors)
+        time.sleep(0.3)
+        got, _ = drive(s, net, 10**9, timeout=2.0)  # answer every tick for 2 s
+        ticks = np.array([m.tick for m in got])
+        rate = (ticks[-1] - ticks[0]) / 2.0
+        assert 170 < rate < 230  # 200 Hz in realtime (wall clock)
+        # stop commanding: the watchdog trips and holds
+        time.sleep(0.4)
+        ev = events.wait(lambda e: e.kind == "watchdog", timeout=2.0)
+        assert "hold" in ev.message
+        st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply)
+        assert st.status.state == "watchdog" and st.status.watchdog_trips >= 1
+        # the robot keeps standing while held (no assist: the servos hold a standing posture)
+        tr = Collector(s, net.keys.truth, wire.Truth)
+        time.sleep(0.5)
+        assert tr.snapshot()[-1].base_pos[2] > 0.8
+        assert len(sens.snapshot()) > 300
+        assert stop(sim, signal.SIGTERM) < 2.0
+
+
+def test_services_start_in_any_order_and_survive_restarts():
+    """A client that is up first reaches an emulator started later, and one restarted."""
+    net = Net()
+    with client(net, listen=False) as s:
+        # the client only connects; nobody listens yet
+        sim = spawn(["simrobot", *net.args, "--mode", "lockstep"])
+        with services(sim):
+            wait_alive(s, net.keys.alive_sim, timeout=30)
+            got, _ = drive(s, net, 20)
+            assert got[-1].tick == 19
+            stop(sim, signal.SIGKILL)
+        sim2 = spawn(["simrobot", *net.args, "--mode", "lockstep"])
+        with services(sim2):
+            wait_alive(s, net.keys.alive_sim, timeout=30)
+            got, _ = drive(s, net, 5)
+            assert got[0].tick == 0  # a fresh robot

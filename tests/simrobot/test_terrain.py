@@ -1,0 +1,112 @@
+"""Terrain specs and height maps."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from liptrack.terrain_spec import parse_terrain
+from simrobot.model import load_model
+from simrobot.terrain import (
+    OUTSIDE_TILES_Z,
+    START_FLAT_RADIUS,
+    TILE,
+    TILES_X,
+    TILES_Y,
+    grid,
+    height_at,
+    height_map,
+    tiles,
+)
+
+
+def test_parse():
+    assert parse_terrain("flat").kind == "flat"
+    t = parse_terrain("slope:3")
+    assert t.kind == "slope" and t.slope_deg == 3.0 and t.spec == "slope:3"
+    t = parse_terrain("rough:0.01:7")
+    assert t.amplitude_m == 0.01 and t.seed == 7
+    for bad in ["", "lava", "slope", "slope:x", "slope:45", "rough:0.01", "rough:1:2", "rough:0.01:x", "flat:1"]:
+        with pytest.raises(ValueError):
+            parse_terrain(bad)
+
+
+def test_slope_rises_along_x():
+    h = height_map(parse_terrain("slope:3"), slope_start_m=1.0)
+    xs, ys = grid()
+    j = np.argmin(np.abs(ys))
+    assert np.all(h[j, xs <= 1.0] == 0.0)
+    i = np.argmin(np.abs(xs - 3.0))
+    assert h[j, i] == pytest.approx(2.0 * math.tan(math.radians(3)), abs=1e-3)
+
+
+@settings(max_examples=20, deadline=None)
+@given(amp=st.floats(0.001, 0.03), seed=st.integers(0, 1000))
+def test_rough_amplitude_and_flat_start(amp, seed):
+    full = height_map(parse_terrain(f"rough:{amp}:{seed}"))
+    h = full
+    xs, ys = grid()
+    X, Y = np.meshgrid(xs, ys)
+    paved = (X >= TILES_X[0]) & (X < TILES_X[1]) & (Y >= TILES_Y[0]) & (Y < TILES_Y[1])
+    assert np.all(h[~paved] == OUTSIDE_TILES_Z)
+    h = h[paved]
+    X, Y = X[paved], Y[paved]
+    assert h.max() - h.min() <= amp + 1e-9
+    assert np.all(h[np.hypot(X, Y) < START_FLAT_RADIUS] == 0.0)
+    assert (h.max() - h.min()) > 0.5 * amp  # really uneven
+    # reproducible
+    assert np.array_equal(full, height_map(parse_terrain(f"rough:{amp}:{seed}")))
+
+
+@pytest.mark.parametrize("spec", ["slope:3", "rough:0.01:1"])
+def test_terrain_model_matches_height_map(spec):
+    """Drop a probe on the MuJoCo height field: it meets the ground at the mapped height."""
+    t = parse_terrain(spec)
+    m = load_model(t, slope_start_m=0.6)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    rng = np.random.default_rng(0)
+    pts = np.vstack([[(1.6, 0.3), (2.2, -0.4)], rng.uniform((0.0, -1.5), (5.0, 1.5), (60, 2))])
+    # off the tiles' edges (their sides lean by up to depth * tilt, a few mm)
+    off_edge = np.all(np.abs((pts - (TILES_X[0], TILES_Y[0])) % TILE - TILE / 2) < TILE / 2 - 0.01, axis=1)
+    for x, y in pts[off_edge]:
+        geomid = np.zeros(1, dtype=np.int32)
+        dist = mujoco.mj_ray(m, d, np.array([x, y, 2.0]), np.array([0, 0, -1.0]), None, 1, -1, geomid)
+        assert m.geom_bodyid[geomid[0]] == 0  # the ground, not the robot
+        assert 2.0 - dist == pytest.approx(height_at(t, x, y, 0.6), abs=1e-4)
+
+
+def test_rough_tiles_are_pavement():
+    """Tiles: heights and tilts within the amplitude, steps between neighbours."""
+    t = parse_terrain("rough:0.01:3")
+    ts = tiles(t)
+    assert len(ts) > 100
+    tilts = [math.degrees(math.atan(math.hypot(x.sx, x.sy))) for x in ts]
+    assert 0.2 < max(tilts) <= 1.5
+    hs = np.array([x.h for x in ts])
+    assert hs.max() - hs.min() > 0.003 and np.abs(hs).max() <= 0.0025 + 1e-12
+
+
+@pytest.mark.parametrize("spec", ["slope:3", "slope:-3", "rough:0.01:1"])
+def test_terrain_stands_still_without_contact_chatter(spec):
+    """Standing on the terrain's level start, the sole forces are steady (a height
+    field made the soft sole chatter: about fifty contacts per sole)."""
+    from dataclasses import replace
+
+    from liptrack.config import SimConfig
+    from simrobot.emulator import Emulator
+
+    cfg = SimConfig(terrain=spec)
+    emu = Emulator(replace(cfg, noise=cfg.noise.scaled(0.0)))
+    q = np.array(emu.sensors().q)
+    fz = []
+    for i in range(400):
+        emu.set_command(q)
+        emu.step()
+        if i > 100:
+            s = emu.sensors()
+            fz.append(s.ft_r[2] + s.ft_l[2])
+    assert np.std(fz) < 2.0 and min(fz) > 300.0
