@@ -38,6 +38,7 @@ import zenoh
 
 from controller.motion.kinematics import Kinematics
 from controller.motion.pattern import SUPPORT_NAMES, Pattern
+from controller.motion.pattern_info import pattern_info
 from controller.motion.pattern_io import PatternFileError, builtin_cached, load_csv
 from controller.params import check_config, implied, validate_set
 from controller.stabilizer import Reference, Stabilizer
@@ -76,6 +77,8 @@ class Core:
         self.stab = Stabilizer(self.kin, c.gains, c.thresholds, dt=c.dt, landing=c.landing)
         self.stand = builtin_cached("stand", self.kin, dt=c.dt, duration_s=1.0)
         self.events: list[tuple[str, str, dict[str, Any]]] = []
+        self.started: list[tuple[Pattern, int, int, np.ndarray]] = []
+        """Patterns started and not yet announced: (pattern, tick, reset_count, world_from_pattern)."""
         self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pattern")
         self.reset()
 
@@ -335,7 +338,11 @@ class Core:
             pattern=pat.name,
             duration_s=pat.duration,
             steps=len(pat.footsteps),
+            world_from_pattern=self.world_from_pattern.tolist(),
         )
+        # the announcement (wire.PatternInfo) is built off the tick path by the
+        # service; sample 0 is played at the next sensor tick
+        self.started.append((pat, tick + 1, self.reset_count, self.world_from_pattern.copy()))
 
     def _check_fall(self, tick: int) -> None:
         why = self.stab.fall_reason()
@@ -451,8 +458,10 @@ class ControllerService:
         self.sim_seen = False
         self.sub_alive = session.liveliness().declare_subscriber(k.alive_sim, self._on_alive, history=True)
         # telemetry off the tick path
-        self.tele_q: queue.Queue[wire.Telemetry | None] = queue.Queue(maxsize=200)
+        self.tele_q: queue.Queue[Any] = queue.Queue(maxsize=200)
+        """Telemetry, pattern announcements (tuples) and None (stop), for the publishing thread."""
         self.pub_tele = session.declare_publisher(k.telemetry, express=False, congestion_control=cc)
+        self.pub_pattern = session.declare_publisher(k.pattern)
         self.tele_thread = threading.Thread(target=self._tele_loop, name="telemetry", daemon=True)
         self.tele_thread.start()
         self.counters = {
@@ -482,7 +491,10 @@ class ControllerService:
             if msg is None:
                 return
             try:
-                self.pub_tele.put(wire.encode(msg))
+                if isinstance(msg, tuple):  # a pattern started: announce it (large, built here)
+                    self.pub_pattern.put(wire.encode(pattern_info(*msg)))
+                else:
+                    self.pub_tele.put(wire.encode(msg))
             except Exception:  # a closed session at shutdown
                 return
 
@@ -654,6 +666,8 @@ class ControllerService:
                     self.tele_q.put_nowait(core.telemetry(s, compute, latency, dict(self.counters)))
                 except queue.Full:
                     self.tele_dropped += 1
+            while core.started:
+                self.tele_q.put(core.started.pop(0))  # rare: may wait for a slot
             if core.events:
                 self.publish_events()
 

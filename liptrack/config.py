@@ -124,6 +124,133 @@ class NetFaultConfig:
 
 
 @dataclass(frozen=True)
+class MismatchConfig:
+    """How the emulated body differs from the nominal model the controller
+    uses, drawn from the run's seed (realistic plant). A real robot's CAD masses
+    are wrong by a few percent (cables, fasteners, electronics), and more in the
+    trunk, which carries the computer, batteries and wiring."""
+
+    mass_std: float = 0.05
+    """Each link's mass (and inertia) is scaled by 1 + N(0, mass_std), clipped to
+    +-mass_max: a relative number."""
+    mass_max: float = 0.10
+    trunk_com_m: float = 0.015
+    """The pelvis and chest CoMs move by a random vector of length up to this, m."""
+    payload_kg: float = 0.0
+    """A payload fixed to the chest (e.g. a camera or battery), kg (0 = none)."""
+    payload_pos_m: tuple[float, float, float] = (-0.08, 0.0, 0.25)
+    """Where the payload sits in the chest frame, m."""
+
+    def validate(self) -> None:
+        check(0.0 <= self.mass_std <= 0.3, "mass_std", "must be in [0, 0.3]")
+        check(0.0 <= self.mass_max <= 0.5, "mass_max", "must be in [0, 0.5]")
+        check(0.0 <= self.trunk_com_m <= 0.1, "trunk_com_m", "must be in [0, 0.1] m")
+        check(0.0 <= self.payload_kg <= 20.0, "payload_kg", "must be in [0, 20] kg")
+
+
+@dataclass(frozen=True)
+class SensorModelConfig:
+    """Sensor errors beyond the white noise of ``[sim.noise]`` (realistic plant).
+
+    The numbers stand for the sensors of a 2010-era humanoid: a MEMS rate gyro
+    and accelerometer on the pelvis (turn-on bias and in-run drift as in a
+    tactical-grade MEMS IMU datasheet), six-axis strain-gauge F/T sensors in the
+    ankles (offset after mounting and thermal drift of a few newtons), 17-bit
+    absolute joint encoders, each read by a real I/O board."""
+
+    gyro_bias_std_rad_s: float = 0.003
+    """Turn-on gyro bias per axis, drawn from the seed, rad/s (about 0.2 deg/s)."""
+    gyro_bias_walk_rad_s: float = 2e-4
+    """Gyro bias random walk, rad/s per sqrt(s): the bias wanders by ~1.5e-3 rad/s a minute."""
+    accel_bias_std_m_s2: float = 0.03
+    """Turn-on accelerometer bias per axis, m/s^2 (3 mg)."""
+    ft_force_offset_std_n: float = 2.0
+    """F/T force offset per axis after mounting, N."""
+    ft_torque_offset_std_nm: float = 0.2
+    """F/T torque offset per axis, N m."""
+    ft_force_drift_n: float = 0.05
+    """F/T force drift, random walk, N per sqrt(s) (about 0.4 N a minute)."""
+    ft_torque_drift_nm: float = 0.005
+    """F/T torque drift, random walk, N m per sqrt(s)."""
+    encoder_bits: int = 17
+    """Joint encoder resolution, bits per turn at the joint (0 = not quantised);
+    joint velocities are then differences of quantised angles."""
+    imu_latency_s: float = 0.002
+    """Age of the IMU reading when the controller gets it, s (sampling at 1 kHz
+    plus the board's transfer; rounded to the physics step)."""
+    imu_bandwidth_hz: float = 100.0
+    """First-order low-pass of the IMU's digital filter, Hz (0 = none)."""
+    ft_latency_s: float = 0.001
+    """Age of the F/T reading, s (1 kHz A/D, rounded to the physics step)."""
+    ft_bandwidth_hz: float = 300.0
+    """First-order low-pass of the F/T amplifier, Hz (0 = none)."""
+
+    def validate(self) -> None:
+        for n in (
+            "gyro_bias_std_rad_s",
+            "gyro_bias_walk_rad_s",
+            "accel_bias_std_m_s2",
+            "ft_force_offset_std_n",
+            "ft_torque_offset_std_nm",
+            "ft_force_drift_n",
+            "ft_torque_drift_nm",
+            "imu_bandwidth_hz",
+            "ft_bandwidth_hz",
+        ):
+            check(getattr(self, n) >= 0.0, n, "must be >= 0")
+        check(self.encoder_bits == 0 or 8 <= self.encoder_bits <= 24, "encoder_bits", "must be 0 or in [8, 24]")
+        check(0.0 <= self.imu_latency_s <= 0.02, "imu_latency_s", "must be in [0, 0.02] s")
+        check(0.0 <= self.ft_latency_s <= 0.02, "ft_latency_s", "must be in [0, 0.02] s")
+
+
+@dataclass(frozen=True)
+class ActuatorModelConfig:
+    """The position servos' motor limits (realistic plant).
+
+    A harmonic-drive joint of a humanoid of this size reaches 5-7 rad/s at the
+    joint with no load (e.g. a 150 W brushless motor through 1:100-160); its
+    torque falls with speed along the motor's voltage line. Here the torque
+    available in the direction of motion falls linearly from the joint's peak
+    torque (the model's ``forcerange``) at standstill to zero at the no-load
+    speed, which is therefore also the joint's velocity limit. Walking needs at
+    most about 2.6 rad/s (knee) and 55 N m."""
+
+    leg_speed_rad_s: float = 6.0
+    """No-load speed of the hip pitch, knee and ankle joints, rad/s."""
+    hip_speed_rad_s: float = 5.0
+    """No-load speed of the hip yaw and roll joints, rad/s."""
+    waist_speed_rad_s: float = 4.0
+    arm_speed_rad_s: float = 6.0
+    """Shoulders, elbows, wrists and neck, rad/s."""
+    torque_speed: bool = True
+    """Apply the torque-speed line (False: only the constant torque limits)."""
+
+    def validate(self) -> None:
+        for n in ("leg_speed_rad_s", "hip_speed_rad_s", "waist_speed_rad_s", "arm_speed_rad_s"):
+            check(0.5 <= getattr(self, n) <= 50.0, n, "must be in [0.5, 50] rad/s")
+
+
+@dataclass(frozen=True)
+class RealisticConfig:
+    """The realistic plant (``sim.plant = "realistic"``): what makes the
+    emulated robot like a real one. ``ideal`` leaves all of it out."""
+
+    delay_ticks: int = 1
+    """A command takes effect this many whole ticks after the sensor tick it
+    answers (a real robot loses about one control period between reading its
+    sensors and its servos acting on the new reference)."""
+    mismatch: MismatchConfig = field(default_factory=MismatchConfig)
+    sensors: SensorModelConfig = field(default_factory=SensorModelConfig)
+    actuators: ActuatorModelConfig = field(default_factory=ActuatorModelConfig)
+
+    def validate(self) -> None:
+        check(0 <= self.delay_ticks <= 3, "delay_ticks", "must be in [0, 3]")
+
+
+PLANTS = ("ideal", "realistic")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """The robot emulator."""
 
@@ -139,8 +266,13 @@ class SimConfig:
     slope_start_m: float = 0.6
     """Where a slope starts along +x, m (the robot starts at x = 0)."""
     seed: int = 0
-    """Seed of the sensor noise."""
+    """Seed of the sensor noise, and of the realistic plant's model mismatch and sensor errors."""
+    plant: Literal["ideal", "realistic"] = "realistic"
+    """``realistic``: actuation delay, model mismatch, sensor drift and quantisation,
+    motor torque-speed limits (``[sim.realistic]``); ``ideal``: none of them,
+    for comparisons and regressions."""
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    realistic: RealisticConfig = field(default_factory=RealisticConfig)
     watchdog_s: float = 0.1
     """No command for this long (wall clock in realtime) -> servos hold."""
     republish_s: float = 0.05

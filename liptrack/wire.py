@@ -25,8 +25,9 @@ from typing import Annotated, Any, Literal, TypeVar
 import msgspec
 from msgspec import Meta, Struct
 
-SCHEMA_VERSION = 1
-"""Bumped on any incompatible change of a message below."""
+SCHEMA_VERSION = 2
+"""Bumped on any incompatible change of a message below (2: the emulator reports
+its plant, MuJoCo warnings and divergences in Truth and SimStatus; PatternInfo)."""
 
 JOINT_NAMES: tuple[str, ...] = (
     "r_hip_yaw",
@@ -111,6 +112,7 @@ class Keys:
         self.telemetry = f"{ns}/ctrl/telemetry"
         self.ctrl_control = f"{ns}/ctrl/control"
         self.params = f"{ns}/ctrl/params"
+        self.pattern = f"{ns}/ctrl/pattern"
         self.events = f"{ns}/ctrl/events"
         self.alive_ctrl = f"{ns}/alive/ctrl"
         # recorder, dashboard
@@ -222,6 +224,11 @@ class Truth(Struct, kw_only=True, forbid_unknown_fields=True):
     push: Vec3
     """Push force applied to the pelvis right now, world frame, N."""
     reset_count: int = 0
+    physics_warnings: int = 0
+    """MuJoCo warnings (any kind) since the robot's last reset."""
+    physics_errors: int = 0
+    """Times the physics diverged since the emulator started: each time MuJoCo
+    reset the state and the emulator reset the robot (a run with one is failed)."""
 
 
 Mode = Literal["lockstep", "realtime"]
@@ -252,6 +259,12 @@ class SimStatus(Struct, kw_only=True, forbid_unknown_fields=True):
     reset_count: int
     step_time_s: float
     """Mean wall time of one tick's physics, s."""
+    plant: str = "ideal"
+    """The plant profile: ``realistic`` or ``ideal`` (``sim.plant``)."""
+    physics_warnings: int = 0
+    """MuJoCo warnings (any kind) since the emulator started."""
+    physics_errors: int = 0
+    """Divergences (the robot was reset) since the emulator started."""
 
 
 class Event(Struct, kw_only=True, forbid_unknown_fields=True):
@@ -371,6 +384,59 @@ class Telemetry(Struct, kw_only=True, forbid_unknown_fields=True):
     duplicate_sensors: int
     bad_messages: int
     sensor_gaps: int
+
+
+class Landing(Struct, kw_only=True, forbid_unknown_fields=True):
+    """One planned footstep of a pattern: where and when a swing foot lands."""
+
+    v: int = SCHEMA_VERSION
+    side: Literal["right", "left"]
+    pos: Vec2
+    """Sole point (x, y) in the pattern frame, m."""
+    yaw: float
+    """Sole heading in the pattern frame, rad."""
+    k: int
+    """Pattern sample at which it lands (the single support before it ends)."""
+
+
+PATTERN_INFO_MAX_SAMPLES = 12000
+"""A longer pattern is sent every ``stride``-th sample, so the message stays
+well under :data:`MAX_PAYLOAD_BYTES`."""
+
+
+class PatternInfo(Struct, kw_only=True, forbid_unknown_fields=True):
+    """A walking pattern as the controller starts it (``<ns>/ctrl/pattern``).
+
+    What evaluation needs to judge the walk from the emulator's truth: the
+    pattern's CoM, ZMP and footsteps in the pattern frame, and where the
+    controller places that frame in its world (``world_from_pattern``, the
+    same as in :class:`Telemetry`). Sample ``i`` is played at sensor tick
+    ``tick + i * stride``. Published once per pattern start.
+    """
+
+    v: int = SCHEMA_VERSION
+    tick: Tick
+    """Sensor tick at which the pattern's sample 0 is played."""
+    reset_count: int = 0
+    name: str
+    dt: float
+    """Time between the pattern's samples, s."""
+    n: int
+    """Number of samples of the pattern (before striding)."""
+    stride: int = 1
+    world_from_pattern: Vec3
+    """The pattern frame in the controller's world: x, y (m), yaw (rad). The
+    controller's world is the frame of its first (stand) pattern, which the
+    robot's start pose defines."""
+    com: list[Vec3]
+    """Reference CoM in the pattern frame, m, every ``stride``-th sample."""
+    zmp: list[Vec2]
+    """Reference ZMP in the pattern frame, m."""
+    support: list[int]
+    """0 double, 1 right, 2 left support."""
+    feet0: list[Vec2]
+    """Right and left sole points (x, y) at sample 0, pattern frame, m."""
+    landings: list[Landing]
 
 
 class CtrlStatus(Struct, kw_only=True):
@@ -494,6 +560,8 @@ MESSAGE_TYPES: tuple[type[Struct], ...] = (
     SimControlRequest,
     SimControlReply,
     Telemetry,
+    Landing,
+    PatternInfo,
     CtrlStatus,
     CtrlControlRequest,
     CtrlControlReply,

@@ -19,7 +19,12 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
     add_common(p)
     p.add_argument("--mode", choices=["lockstep", "realtime"], help="tick mode (default from config: lockstep)")
     p.add_argument("--terrain", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
-    p.add_argument("--seed", type=int, help="sensor-noise seed")
+    p.add_argument("--seed", type=int, help="seed of the sensor noise and of the realistic plant's errors")
+    p.add_argument(
+        "--plant",
+        choices=["realistic", "ideal"],
+        help="realistic (default: delay, model mismatch, sensor drift, motor limits) or ideal",
+    )
     p.add_argument("--noise", type=float, metavar="K", help="scale all sensor noise by K (0 = noiseless)")
     p.add_argument("--watchdog", type=float, metavar="S", help="command watchdog, s (default 0.1)")
     p.add_argument("--no-truth", action="store_true", help="do not publish ground truth")
@@ -50,6 +55,8 @@ def _sim_run(args: argparse.Namespace) -> int:
         s = replace(s, terrain=args.terrain)
     if args.seed is not None:
         s = replace(s, seed=args.seed)
+    if args.plant:
+        s = replace(s, plant=args.plant)
     if args.noise is not None:
         s = replace(s, noise=s.noise.scaled(args.noise))
     if args.watchdog is not None:

@@ -4,6 +4,13 @@ No networking here: :mod:`simrobot.service` moves these messages over Zenoh.
 One :meth:`Emulator.step` advances one control tick (``dt`` seconds) in
 ``substeps`` physics steps, with the last joint references held by MuJoCo's
 position servos (PD with torque limits, see the model's actuators).
+
+With ``sim.plant = "realistic"`` (the default) the robot is like a real one
+(:mod:`simrobot.plant`): commands act ``delay_ticks`` after the sensor tick
+they answer, the body differs from the nominal model by a mismatch drawn from
+the seed, the sensors have drifting biases and offsets, filters, latencies and
+quantised encoders, and the motors have torque-speed limits. ``ideal`` leaves
+all of that out.
 """
 
 from __future__ import annotations
@@ -18,7 +25,11 @@ from liptrack import wire
 from liptrack.config import SimConfig
 from liptrack.terrain_spec import Terrain, parse_terrain
 from simrobot import constants as C
+from simrobot import plant as P
 from simrobot.model import load_model
+
+# MuJoCo resets the state itself after these (bad numbers): a divergence
+_DIVERGED = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
 class PhysicsError(RuntimeError):
@@ -46,16 +57,28 @@ class Emulator:
         self.dt = cfg.dt
         self.substeps = cfg.substeps
         self.reset_count = reset_count
+        self.realistic = cfg.plant == "realistic"
         self.physics_warnings = 0
+        """MuJoCo warnings of any kind since the emulator started."""
+        self.physics_errors = 0
+        """Divergences (the state was reset) since the emulator started."""
         self._terrain: Terrain | None = None
+        self._model_seed: int | None = None
+        self.mismatch: P.Mismatch | None = None
         self.model: mujoco.MjModel
         self.data: mujoco.MjData
         self.reset(terrain=cfg.terrain, seed=cfg.seed)
 
     # ------------------------------------------------------------------ setup
-    def _build(self, terrain: Terrain) -> None:
+    def _build(self, terrain: Terrain, seed: int) -> None:
         m = load_model(terrain, self.cfg.model, self.cfg.slope_start_m)
         m.opt.timestep = self.dt / self.substeps
+        self.mismatch = None
+        if self.realistic:
+            bodies = [m.body(i).name for i in range(1, m.nbody)]
+            self.mismatch = P.draw_mismatch(self.cfg.realistic.mismatch, bodies, np.random.default_rng([seed, 7]))
+            P.apply_mismatch(m, self.mismatch)
+        self._model_seed = seed
         self.model = m
         self.data = mujoco.MjData(m)
         self._terrain = terrain
@@ -80,6 +103,10 @@ class Emulator:
         self.sole_site = {s: m.site(C.SOLE_SITES[s]).id for s in C.SIDES}
         self.key_stand = m.key(C.STAND_KEYFRAME).id
         self._cf = np.zeros(6)
+        self.tau_max = m.actuator_forcerange[self.act, 1].copy()
+        self.omega0 = P.no_load_speeds(names, self.cfg.realistic.actuators)
+        self._lo = np.empty(len(names))
+        self._hi = np.empty(len(names))
 
     @property
     def terrain(self) -> Terrain:
@@ -89,9 +116,13 @@ class Emulator:
     def reset(self, terrain: str | None = None, seed: int | None = None) -> None:
         """Back to the ``stand`` keyframe; rebuild the model if the terrain changes."""
         t = parse_terrain(terrain) if terrain is not None else self.terrain
-        if self._terrain != t:
-            self._build(t)
+        seed = self.cfg.seed if seed is None else seed
+        if self._terrain != t or (self.realistic and seed != self._model_seed):
+            self._build(t, seed)  # the realistic body depends on the seed
         m, d = self.model, self.data
+        if self.realistic and self.cfg.realistic.actuators.torque_speed:
+            m.actuator_forcerange[self.act, 0] = -self.tau_max
+            m.actuator_forcerange[self.act, 1] = self.tau_max
         mujoco.mj_resetDataKeyframe(m, d, self.key_stand)
         self.q_ref = d.ctrl[self.act].copy()
         # Let the robot settle on the floor holding the stand posture, so that
@@ -103,13 +134,28 @@ class Emulator:
         self.tick = 0
         self.reset_count += 1
         self.pushes: list[Push] = []
-        self.rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
+        self.rng = np.random.default_rng(seed)
         n = self.cfg.noise
         self.gyro_bias = np.asarray(n.gyro_bias_rad_s)
         self.accel_bias = np.asarray(n.accel_bias_m_s2)
         self.force_bias = np.asarray(n.force_bias_n)
         self.torque_bias = np.asarray(n.torque_bias_nm)
         self.step_time_total = 0.0
+        self.warnings_since_reset = 0
+        self._warn_seen = np.array([w.number for w in d.warning])
+        if self.realistic:
+            rc = self.cfg.realistic
+            self.rng_plant = np.random.default_rng([seed, 11])
+            self.delay = P.CommandDelay(rc.delay_ticks, self.q_ref)
+            self.errors = P.SensorErrors.draw(rc.sensors, self.rng_plant)
+            h = m.opt.timestep
+            sc = rc.sensors
+            self.pipe_imu = P.SensorPipe(6, h, sc.imu_bandwidth_hz, sc.imu_latency_s)
+            self.pipe_ft = P.SensorPipe(12, h, sc.ft_bandwidth_hz, sc.ft_latency_s)
+            self._raw_imu = np.empty(6)
+            self._raw_ft = np.empty(12)
+            self._sample_sensors()
+            self.q_prev: np.ndarray | None = None
         for p in self.cfg.pushes:
             self.schedule_push(np.asarray(p.force_n, float), p.duration_s, p.at_s)
 
@@ -142,32 +188,63 @@ class Emulator:
         return f
 
     # ------------------------------------------------------------------ step
+    def _sample_sensors(self) -> None:
+        """Realistic plant: feed this physics step's raw IMU and F/T readings to their pipes."""
+        sd = self.data.sensordata
+        self._raw_imu[:3] = sd[self.s_gyro]
+        self._raw_imu[3:] = sd[self.s_accel]
+        for i, s in enumerate(C.SIDES):
+            self._raw_ft[6 * i : 6 * i + 3] = sd[self.s_force[s]]
+            self._raw_ft[6 * i + 3 : 6 * i + 6] = sd[self.s_torque[s]]
+        self.pipe_imu.sample(self._raw_imu)
+        self.pipe_ft.sample(self._raw_ft)
+
     def step(self) -> None:
         """Advance one control tick. Raises PhysicsError on a MuJoCo instability."""
         m, d = self.model, self.data
-        d.ctrl[self.act] = self.q_ref
+        real = self.realistic
+        d.ctrl[self.act] = self.delay.push(self.q_ref) if real else self.q_ref
+        torque_speed = real and self.cfg.realistic.actuators.torque_speed
         t0 = time.perf_counter()
         h = m.opt.timestep
         for i in range(self.substeps):
             t = self.tick * self.dt + i * h
             if self.pushes:
                 d.xfrc_applied[self.pelvis, :3] = self.push_force(t)
+            if torque_speed:
+                P.torque_speed_range(d.qvel[self.vadr], self.tau_max, self.omega0, self._lo, self._hi)
+                m.actuator_forcerange[self.act, 0] = self._lo
+                m.actuator_forcerange[self.act, 1] = self._hi
             mujoco.mj_step(m, d)
+            if real:
+                self._sample_sensors()
+        if real:
+            self.errors.drift(self.dt, self.rng_plant)
         if self.pushes:
             d.xfrc_applied[self.pelvis, :3] = 0.0
             tend = (self.tick + 1) * self.dt
             self.pushes = [p for p in self.pushes if p.t_end > tend + 1e-9]
         self.step_time_total += time.perf_counter() - t0
         self.tick += 1
-        w = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        if w or not np.all(np.isfinite(d.qacc)):
-            d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
-            self.physics_warnings += 1
-            raise PhysicsError(f"MuJoCo BADQACC at tick {self.tick}: the simulation diverged")
+        warn = np.array([w.number for w in d.warning])
+        new = warn - self._warn_seen
+        if new.any():
+            self._warn_seen = warn
+            self.physics_warnings += int(new.sum())
+            self.warnings_since_reset += int(new.sum())
+        bad = [mujoco.mjtWarning(i).name for i in _DIVERGED if new[i] > 0]
+        if bad or not np.all(np.isfinite(d.qacc)):
+            self.physics_errors += 1
+            raise PhysicsError(
+                f"MuJoCo {'/'.join(bad) or 'non-finite qacc'} at tick {self.tick}: the simulation diverged"
+            )
 
     # ---------------------------------------------------------------- sensing
     def sensors(self) -> wire.Sensors:
-        """The robot's sensors now, with the configured noise and biases."""
+        """The robot's sensors now, with the configured noise and biases (and,
+        on the realistic plant, drifting errors, filters, latency, quantisation)."""
+        if self.realistic:
+            return self._sensors_realistic()
         d, n, rng = self.data, self.cfg.noise, self.rng
         nj = wire.NUM_JOINTS
         q = d.qpos[self.qadr]
@@ -193,6 +270,48 @@ class Emulator:
             if n.torque_std_nm > 0:
                 tq = tq + rng.normal(0.0, n.torque_std_nm, 3)
             ft[s] = np.concatenate((f, tq)).tolist()
+        return wire.Sensors(
+            tick=self.tick,
+            t=self.tick * self.dt,
+            q=q.tolist(),
+            dq=dq.tolist(),
+            gyro=gyro.tolist(),
+            accel=accel.tolist(),
+            ft_r=ft["r"],
+            ft_l=ft["l"],
+            reset_count=self.reset_count,
+        )
+
+    def _sensors_realistic(self) -> wire.Sensors:
+        d, n, rng, e = self.data, self.cfg.noise, self.rng, self.errors
+        sc = self.cfg.realistic.sensors
+        nj = wire.NUM_JOINTS
+        q = d.qpos[self.qadr]
+        if n.encoder_std_rad > 0:
+            q = q + rng.normal(0.0, n.encoder_std_rad, nj)
+        q = P.quantize(q, sc.encoder_bits)
+        # the board differentiates the encoders: the first tick has no previous reading
+        dq = np.zeros(nj) if self.q_prev is None else (q - self.q_prev) / self.dt
+        self.q_prev = q
+        imu = self.pipe_imu.read()
+        gyro = imu[:3] + self.gyro_bias + e.gyro_bias
+        accel = imu[3:] + self.accel_bias + e.accel_bias
+        if n.gyro_std_rad_s > 0:
+            gyro = gyro + rng.normal(0.0, n.gyro_std_rad_s, 3)
+        if n.accel_std_m_s2 > 0:
+            accel = accel + rng.normal(0.0, n.accel_std_m_s2, 3)
+        raw = self.pipe_ft.read()
+        ft = {}
+        for i, s in enumerate(C.SIDES):
+            # the wire carries the wrench on the ankle by the sole: MuJoCo's, negated
+            w = -raw[6 * i : 6 * i + 6] + e.ft_offset[s]
+            w[:3] += self.force_bias
+            w[3:] += self.torque_bias
+            if n.force_std_n > 0:
+                w[:3] += rng.normal(0.0, n.force_std_n, 3)
+            if n.torque_std_nm > 0:
+                w[3:] += rng.normal(0.0, n.torque_std_nm, 3)
+            ft[s] = w.tolist()
         return wire.Sensors(
             tick=self.tick,
             t=self.tick * self.dt,
@@ -262,6 +381,8 @@ class Emulator:
             sole_quat_l=sole["l"][1],
             push=self.push_force(self.tick * self.dt).tolist(),
             reset_count=self.reset_count,
+            physics_warnings=self.warnings_since_reset,
+            physics_errors=self.physics_errors,
         )
 
     def mean_step_time(self) -> float:

@@ -99,6 +99,9 @@ class SimService:
             watchdog_trips=self.watchdog_trips,
             reset_count=e.reset_count,
             step_time_s=e.mean_step_time(),
+            plant=self.scfg.plant,
+            physics_warnings=e.physics_warnings,
+            physics_errors=e.physics_errors,
         )
 
     def event(self, kind: str, message: str, **data: object) -> None:
@@ -220,8 +223,10 @@ class SimService:
             self.ticks_total += 1
             return True
         except PhysicsError as ex:
-            self.event("physics_error", str(ex))
+            self.event("physics_error", f"{ex}; the robot is reset", physics_errors=self.emu.physics_errors)
+            log.error("%s: the robot is reset", ex)
             self.emu.reset()
+            self.maybe_status(force=True)
             return False
 
     # ----------------------------------------------------------------- loops

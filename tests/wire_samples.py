@@ -33,6 +33,8 @@ def sample(t: type) -> msgspec.Struct:
             sole_pos_l=z3,
             sole_quat_l=z4,
             push=z3,
+            physics_warnings=2,
+            physics_errors=1,
         )
     if t is wire.SimStatus:
         return wire.SimStatus(
@@ -50,6 +52,9 @@ def sample(t: type) -> msgspec.Struct:
             watchdog_trips=0,
             reset_count=1,
             step_time_s=1e-4,
+            plant="realistic",
+            physics_warnings=3,
+            physics_errors=1,
         )
     if t is wire.Event:
         return wire.Event(source="sim", kind="push", message="hi", data={"a": 1})
@@ -125,4 +130,21 @@ def sample(t: type) -> msgspec.Struct:
         return wire.TrialReply(id="t1", ok=True, worker="w1", host="b", result=sample(wire.TrialResult))
     if t is wire.WorkerInfo:
         return wire.WorkerInfo(name="w1", host="b", slots=2, busy=1)
+    if t is wire.Landing:
+        return wire.Landing(side="left", pos=z2, yaw=0.1, k=200)
+    if t is wire.PatternInfo:
+        return wire.PatternInfo(
+            tick=800,
+            reset_count=3,
+            name="walk",
+            dt=0.005,
+            n=3,
+            stride=1,
+            world_from_pattern=z3,
+            com=[z3, z3, z3],
+            zmp=[z2, z2, z2],
+            support=[0, 1, 0],
+            feet0=[z2, z2],
+            landings=[sample(wire.Landing)],
+        )
     raise AssertionError(f"no sample for {t}")

@@ -25,7 +25,14 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
         metavar="AT_S:FX,FY,FZ:DUR_S",
         help="push the pelvis (N, world) at AT_S s after the pattern starts (repeatable)",
     )
-    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the sensor noise and of the realistic plant's model mismatch"
+    )
+    p.add_argument(
+        "--plant",
+        choices=["realistic", "ideal"],
+        help="robot emulator's plant (default from config: realistic)",
+    )
     p.add_argument("--duration", type=float, help="robot seconds after the pattern starts (default: pattern + 2 s)")
     p.add_argument("--record", metavar="FILE.mcap", help="record the session to this MCAP file")
     p.add_argument("--steps", type=int, help="number of steps of the walking pattern")
@@ -77,6 +84,7 @@ def _run_run(args: argparse.Namespace) -> int:
         terrain=args.terrain,
         pushes=pushes,
         seed=args.seed,
+        plant=args.plant,
         duration=args.duration,
         record=args.record,
         config=args.config,

@@ -23,6 +23,7 @@ import numpy as np
 
 from liptrack import wire
 from liptrack.config import NetworkConfig
+from liptrack.lab.truth_figures import tracking_figures
 from liptrack.maths.rotations import quat_to_matrix, yaw_of
 
 SCENARIOS = ("stand", "walk", "turn", "pavement")
@@ -40,6 +41,8 @@ class RunOptions:
     pushes: list[tuple[float, tuple[float, float, float], float]] = field(default_factory=list)
     """(robot time s, force N, duration s): robot time counts from the walk's start."""
     seed: int = 0
+    plant: str | None = None
+    """``realistic`` or ``ideal``; None = the config's ``sim.plant`` (realistic by default)."""
     duration: float | None = None
     """Robot seconds from the pattern's start (default: the pattern plus 2 s)."""
     record: str | None = None
@@ -65,17 +68,37 @@ class RunOptions:
 
 @dataclass
 class RunResult:
+    """A run's figures. Everything but the ``est_`` figures, ``compute_*`` and the
+    tick counts comes from the emulator's ground truth (see
+    :mod:`liptrack.lab.truth_figures`)."""
+
     scenario: str
     stabilizer: bool
     terrain: str
     seed: int
+    plant: str
     fell: bool
     fall_time_s: float | None
     steps_completed: int
     distance_m: float
     yaw_deg: float
-    zmp_rms_m: float | None
     com_rms_m: float | None
+    """Truth CoM against the pattern's CoM, world frame, m."""
+    zmp_rms_m: float | None
+    """Truth centre of pressure against the pattern's ZMP, m."""
+    zmp_mod_rms_m: float | None
+    """Truth centre of pressure against the controller's p^d*, m."""
+    foot_err_max_m: float | None
+    """Worst landed sole (truth) against its footstep, m."""
+    com_max_m: float | None
+    start_offset_m: float | None
+    """Truth feet against the first pattern's feet at its start, m."""
+    est_com_rms_m: float | None
+    """The controller's own CoM estimate against its reference (its ground frame), m."""
+    est_zmp_rms_m: float | None
+    """The controller's measured ZMP against its reference (its ground frame), m."""
+    physics_errors: int
+    """Times the physics diverged during the run (then ok is False)."""
     ticks: int
     late_ticks: int
     wall_s: float
@@ -141,6 +164,8 @@ def run_scenario(opts: RunOptions) -> RunResult:
     if opts.config:
         common += ["--config", opts.config]
     sim_args = ["simrobot", *common, "--mode", opts.mode, "--terrain", opts.terrain, "--seed", str(opts.seed)]
+    if opts.plant is not None:
+        sim_args += ["--plant", opts.plant]
     if opts.noise is not None:
         sim_args += ["--noise", str(opts.noise)]
     ctrl_args = ["controller", *common, "--mode", opts.mode, "--stabilizer", "on" if opts.stabilizer else "off"]
@@ -158,6 +183,8 @@ def run_scenario(opts: RunOptions) -> RunResult:
         "t0_tick": None,
         "truth_raw": [],
         "tele_raw": [],
+        "patterns": [],
+        "plant": opts.plant,
     }
     keep = opts.keep_data
     lock = threading.Lock()
@@ -197,12 +224,34 @@ def run_scenario(opts: RunOptions) -> RunResult:
                 with lock:
                     state["events"].append(m)
 
+            def on_pattern(sample: zenoh.Sample) -> None:
+                try:
+                    m = wire.decode(sample.payload.to_bytes(), wire.PatternInfo)
+                except wire.WireError:
+                    return
+                with lock:
+                    state["patterns"].append(m)
+
+            def on_sim_event(sample: zenoh.Sample) -> None:
+                try:
+                    m = wire.decode(sample.payload.to_bytes(), wire.Event)
+                except wire.WireError:
+                    return
+                with lock:
+                    state["sim_events"].append(m)
+
+            state["sim_events"] = []
             subs = [
                 session.declare_subscriber(keys.truth, on_truth),
                 session.declare_subscriber(keys.telemetry, on_tele),
                 session.declare_subscriber(keys.events, on_event),
+                session.declare_subscriber(keys.pattern, on_pattern),
+                session.declare_subscriber(keys.sim_events, on_sim_event),
             ]
             _wait_alive(session, keys, procs, timeout=60.0, recorder=rec is not None)
+            st = _query(session, keys.sim_control, wire.SimControlRequest(op="status"), wire.SimControlReply)
+            if st.status is not None:
+                state["plant"] = st.status.plant
             if opts.gains:
                 _query_json(session, keys.params, opts.gains)
             reply = _query(
@@ -267,6 +316,10 @@ def run_scenario(opts: RunOptions) -> RunResult:
                     and truth_last[0] >= pat_start_tick + int(round(changes[0][0] / 0.005))
                 ):
                     _query_json(session, keys.params, changes.pop(0)[1])
+                with lock:
+                    diverged = [e for e in state["sim_events"] if e.kind == "physics_error"]
+                if diverged:
+                    raise RuntimeError(f"the physics diverged: {diverged[0].message}")
                 if truth_last is not None and state["fall"] is None and _fallen(truth_last):
                     state["fall"] = _first_fall(state, lock)
                 if truth_last is not None and end_tick is not None:
@@ -315,8 +368,7 @@ def _decode_all(state: dict[str, Any], keep: bool) -> None:
         except wire.WireError:
             continue
         state["truth"].append((m.tick, m.base_pos, m.base_quat))
-        if keep:
-            state["truth_full"].append(m)
+        state["truth_full"].append(m)
     for b in state["tele_raw"]:
         try:
             state["tele"].append(wire.decode(b, wire.Telemetry))
@@ -365,8 +417,15 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
     else:
         distance, yaw_deg, ticks = 0.0, 0.0, 0
     walking = [m for m in tele if m.state == "walking" and (fall_tick is None or m.tick < fall_tick)]
-    zerr = [np.hypot(m.zmp_meas[0] - m.zmp_ref[0], m.zmp_meas[1] - m.zmp_ref[1]) for m in walking if m.zmp_meas]
-    cerr = [np.hypot(m.com[0] - m.com_ref[0], m.com[1] - m.com_ref[1]) for m in walking]
+    figs = tracking_figures(state["truth_full"], tele, state["patterns"], until_tick=fall_tick)
+    physics_errors = 0
+    if state["truth_full"]:
+        physics_errors = state["truth_full"][-1].physics_errors - state["truth_full"][0].physics_errors
+    physics_errors = max(physics_errors, len([e for e in state.get("sim_events", []) if e.kind == "physics_error"]))
+    if physics_errors and err is None:
+        err = "the physics diverged (MuJoCo reset the state): the run is not valid"
+    if err is None and t0 is not None and not state["patterns"]:
+        err = "the controller did not announce its pattern (ctrl/pattern): no truth figures"
     comp = [m.compute_s for m in tele]
     steps = 0
     for m in state["events"]:
@@ -384,13 +443,21 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
         stabilizer=opts.stabilizer,
         terrain=opts.terrain,
         seed=opts.seed,
+        plant=str(state.get("plant") or "unknown"),
         fell=fall_tick is not None,
         fall_time_s=None if fall_tick is None else (fall_tick - (t0 or 0)) * 0.005,
         steps_completed=steps,
         distance_m=distance,
         yaw_deg=yaw_deg,
-        zmp_rms_m=float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
-        com_rms_m=float(np.sqrt(np.mean(np.square(cerr)))) if cerr else None,
+        com_rms_m=figs["com_rms_m"],
+        zmp_rms_m=figs["zmp_rms_m"],
+        zmp_mod_rms_m=figs["zmp_mod_rms_m"],
+        foot_err_max_m=figs["foot_err_max_m"],
+        com_max_m=figs["com_max_m"],
+        start_offset_m=figs["start_offset_m"],
+        est_com_rms_m=figs["est_com_rms_m"],
+        est_zmp_rms_m=figs["est_zmp_rms_m"],
+        physics_errors=int(physics_errors),
         ticks=int(ticks),
         late_ticks=int(late),
         wall_s=wall,

@@ -46,6 +46,7 @@ TOPIC_TYPES: dict[str, type] = {
     "sim/events": wire.Event,
     "ctrl/command": wire.Command,
     "ctrl/telemetry": wire.Telemetry,
+    "ctrl/pattern": wire.PatternInfo,
     "ctrl/events": wire.Event,
     "recorder/events": wire.Event,
 }

@@ -80,11 +80,15 @@ def session_info(path: str | Path) -> dict[str, Any]:
 def summary(path: str | Path) -> dict[str, Any]:
     """The session's facts and the same evaluation figures as ``liptrack run --json``."""
     from liptrack.lab.run import _fallen
+    from liptrack.lab.truth_figures import tracking_figures
 
     info = session_info(path)
     robot = info["metadata"].get("liptrack", {}).get("robot")
     ns = f"{wire.PREFIX}/{robot}/" if robot else None
-    truth, tele, events = [], [], []
+    truth, tele, events, patterns = [], [], [], []
+    status = None
+    dec_p = msgspec.json.Decoder(wire.PatternInfo)
+    dec_s = msgspec.json.Decoder(wire.SimStatus)
     dec_t = msgspec.json.Decoder(wire.Truth)
     dec_te = msgspec.json.Decoder(wire.Telemetry)
     dec_e = msgspec.json.Decoder(wire.Event)
@@ -97,6 +101,10 @@ def summary(path: str | Path) -> dict[str, Any]:
                 tele.append(dec_te.decode(data))
             elif rel in ("ctrl/events", "sim/events", "recorder/events"):
                 events.append(dec_e.decode(data))
+            elif rel == "ctrl/pattern":
+                patterns.append(dec_p.decode(data))
+            elif rel == "sim/status" and status is None:
+                status = dec_s.decode(data)
         except (msgspec.DecodeError, msgspec.ValidationError):
             continue
     fall_t = None
@@ -115,9 +123,9 @@ def summary(path: str | Path) -> dict[str, Any]:
         y0 = yaw_of(quat_to_matrix(a.base_quat))
         d = float((np.array(b.base_pos[:2]) - np.array(a.base_pos[:2])) @ np.array([math.cos(y0), math.sin(y0)]))
         yaw = (math.degrees(yaw_of(quat_to_matrix(truth[-1].base_quat)) - y0) + 180) % 360 - 180
-    walking = [m for m in tele if m.state == "walking" and (fall_t is None or m.t < fall_t)]
-    zerr = [math.hypot(m.zmp_meas[0] - m.zmp_ref[0], m.zmp_meas[1] - m.zmp_ref[1]) for m in walking if m.zmp_meas]
-    cerr = [math.hypot(m.com[0] - m.com_ref[0], m.com[1] - m.com_ref[1]) for m in walking]
+    fall_tick = next((m.tick for m in truth if m.t >= fall_t), None) if fall_t is not None else None
+    figs = tracking_figures(truth, tele, patterns, until_tick=fall_tick)
+    physics_errors = (truth[-1].physics_errors - truth[0].physics_errors) if truth else 0
     steps = max([int(e.data.get("steps", 0)) for e in events if e.kind == "pattern_end"], default=0)
     gains = [{"t": e.t, "set": e.data.get("set")} for e in events if e.kind == "params"]
     falls = [
@@ -140,8 +148,9 @@ def summary(path: str | Path) -> dict[str, Any]:
         "steps_completed": steps,
         "distance_m": d,
         "yaw_deg": yaw,
-        "zmp_rms_m": float(np.sqrt(np.mean(np.square(zerr)))) if zerr else None,
-        "com_rms_m": float(np.sqrt(np.mean(np.square(cerr)))) if cerr else None,
+        **figs,
+        "plant": status.plant if status is not None else None,
+        "physics_errors": int(physics_errors),
         "ticks": int(ticks),
         "late_ticks": int(tele[-1].late_ticks) if tele else 0,
     }

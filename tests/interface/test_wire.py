@@ -70,7 +70,7 @@ good = wire.encode(sample(wire.Sensors))
         good[:-10],
         b"[]",
         b'{"v":1}',
-        good.replace(b'"v":1', b'"v":2'),
+        good.replace(b'"v":%d' % wire.SCHEMA_VERSION, b'"v":%d' % (wire.SCHEMA_VERSION + 1)),  # another version
         good.replace(b'"tick":5', b'"tick":-1'),
         good.replace(b'"t":0.025', b'"t":1e999'),
         good.replace(b'"t":0.025', b'"t":NaN'),

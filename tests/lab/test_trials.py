@@ -51,7 +51,13 @@ def test_worker_answers_a_bad_request_without_running_it():
 
     svc = WorkerService(FakeSession(), "wbad", 1)
     try:
-        for body in (b"", b"{", b'{"v":1,"id":"x","scenario":"fly"}', b'{"v":2,"id":"x","scenario":"walk"}'):
+        v, other = wire.SCHEMA_VERSION, wire.SCHEMA_VERSION + 1
+        for body in (
+            b"",
+            b"{",
+            b'{"v":%d,"id":"x","scenario":"fly"}' % v,
+            b'{"v":%d,"id":"x","scenario":"walk"}' % other,
+        ):
             rep = svc.serve(body)
             assert not rep.ok and rep.result is None and "bad request" in rep.error and rep.worker == "wbad"
         assert svc.done == 0

@@ -28,8 +28,13 @@ def test_lockstep_determinism_byte_identical():
     assert a != c  # the seed drives the noise
 
 
+IDEAL = SimConfig(plant="ideal")
+
+
 def test_sensor_conventions_standing():
-    emu = Emulator(replace(SimConfig(), noise=SimConfig().noise.scaled(0.0)))
+    """On the ideal plant (exact model, noiseless): the F/T sensors carry the
+    body above them, the IMU reads gravity, the truth the whole weight."""
+    emu = Emulator(replace(IDEAL, noise=IDEAL.noise.scaled(0.0)))
     s = emu.sensors()
     sole_mass = emu.model.body("r_sole_link").mass[0]
     fz = s.ft_r[2] + s.ft_l[2]
@@ -46,9 +51,9 @@ def test_sensor_conventions_standing():
 
 
 def test_noise_and_bias_are_applied():
-    emu = Emulator(SimConfig())
+    emu = Emulator(IDEAL)
     g = np.array([emu.sensors().gyro for _ in range(400)])
-    assert np.allclose(g.mean(axis=0), SimConfig().noise.gyro_bias_rad_s, atol=1e-3)
+    assert np.allclose(g.mean(axis=0), IDEAL.noise.gyro_bias_rad_s, atol=1e-3)
     assert g.std(axis=0) == pytest.approx([0.005] * 3, rel=0.2)
 
 

@@ -1,0 +1,219 @@
+"""The realistic plant: what makes the emulated robot like a real one.
+
+Pure numpy state and functions, except :func:`apply_mismatch`, which edits a
+MuJoCo model. The emulator (:mod:`simrobot.emulator`) uses them when
+``sim.plant = "realistic"``; the configuration, its units and the hardware the
+numbers stand for are in :mod:`liptrack.config` (``RealisticConfig``) and
+``docs/robot-interface.md``.
+
+* :class:`CommandDelay`: a command takes effect a whole number of ticks after
+  the sensor tick it answers.
+* :class:`Mismatch`: link masses, trunk CoMs and a payload that differ from
+  the nominal model the controller keeps, drawn from the seed.
+* :class:`SensorErrors`: turn-on biases and offsets drawn from the seed, and
+  their random-walk drift; :class:`SensorPipe`: each sensor's low-pass and
+  latency at the physics step; :func:`quantize`: encoder resolution.
+* :func:`torque_speed_range`: the motors' torque-speed line.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from liptrack.config import ActuatorModelConfig, MismatchConfig, SensorModelConfig
+
+TRUNK_BODIES = ("pelvis", "chest")
+"""Bodies whose CoM the mismatch moves (the trunk's two links)."""
+
+PAYLOAD_BODY = "chest"
+
+
+# ------------------------------------------------------------------ actuation
+class CommandDelay:
+    """A FIFO of joint references: what goes in at tick k comes out at tick k + delay.
+
+    ``push(q)`` gives the reference that drives the physics during this tick.
+    With ``delay = 0`` that is ``q`` itself.
+    """
+
+    def __init__(self, delay_ticks: int, q_hold: np.ndarray) -> None:
+        if not 0 <= delay_ticks <= 10:
+            raise ValueError("delay_ticks must be in [0, 10]")
+        self.delay = delay_ticks
+        self._q: deque[np.ndarray] = deque(q_hold.copy() for _ in range(delay_ticks))
+
+    def push(self, q_ref: np.ndarray) -> np.ndarray:
+        self._q.append(np.array(q_ref, dtype=float))
+        return self._q.popleft()
+
+
+def torque_speed_range(
+    dq: np.ndarray, tau_max: np.ndarray, omega0: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray
+) -> None:
+    """The torque a motor can give at joint speed ``dq`` (rad/s), into ``out_lo``, ``out_hi`` (N m).
+
+    In the direction of motion the torque falls linearly from ``tau_max`` at
+    standstill to zero at the no-load speed ``omega0``; against the motion
+    (braking) the full ``tau_max`` is available. So ``|dq|`` cannot exceed
+    ``omega0`` under the motor's own power.
+    """
+    frac = np.clip(1.0 - np.abs(dq) / omega0, 0.0, 1.0)
+    np.multiply(tau_max, np.where(dq > 0.0, frac, 1.0), out=out_hi)
+    np.multiply(-tau_max, np.where(dq < 0.0, frac, 1.0), out=out_lo)
+
+
+def no_load_speeds(joint_names: tuple[str, ...], cfg: ActuatorModelConfig) -> np.ndarray:
+    """No-load speed (rad/s) of each joint, by its group."""
+    out = np.empty(len(joint_names))
+    for i, n in enumerate(joint_names):
+        if n.endswith(("hip_yaw", "hip_roll")):
+            out[i] = cfg.hip_speed_rad_s
+        elif n.endswith(("hip_pitch", "knee", "ankle_pitch", "ankle_roll")):
+            out[i] = cfg.leg_speed_rad_s
+        elif n.startswith("waist"):
+            out[i] = cfg.waist_speed_rad_s
+        else:
+            out[i] = cfg.arm_speed_rad_s
+    return out
+
+
+# ------------------------------------------------------------ model mismatch
+@dataclass(frozen=True)
+class Mismatch:
+    """The emulated body's difference from the nominal model."""
+
+    mass_scale: dict[str, float]
+    """Body name -> factor on its mass and inertia."""
+    com_offset_m: dict[str, tuple[float, float, float]]
+    """Body name -> CoM offset in the body frame, m."""
+    payload_kg: float = 0.0
+    payload_pos_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """In the chest frame, m."""
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "mass_scale": {k: round(v, 5) for k, v in self.mass_scale.items()},
+            "com_offset_m": {k: [round(x, 5) for x in v] for k, v in self.com_offset_m.items()},
+            "payload_kg": self.payload_kg,
+            "payload_pos_m": list(self.payload_pos_m),
+        }
+
+
+def draw_mismatch(cfg: MismatchConfig, bodies: list[str], rng: np.random.Generator) -> Mismatch:
+    """Scale factors for ``bodies`` and trunk CoM offsets (uniform in a ball)."""
+    scale = {}
+    for b in bodies:
+        scale[b] = float(1.0 + np.clip(rng.normal(0.0, cfg.mass_std), -cfg.mass_max, cfg.mass_max))
+    off = {}
+    for b in TRUNK_BODIES:
+        v = rng.normal(size=3)
+        v *= cfg.trunk_com_m * rng.uniform() ** (1 / 3) / max(np.linalg.norm(v), 1e-12)
+        off[b] = (float(v[0]), float(v[1]), float(v[2]))
+    return Mismatch(scale, off, cfg.payload_kg, tuple(float(x) for x in cfg.payload_pos_m))  # type: ignore[arg-type]
+
+
+def apply_mismatch(model: object, mm: Mismatch) -> None:
+    """Edit a compiled MuJoCo model in place: masses, inertias, trunk CoMs, payload."""
+    import mujoco
+
+    m = model  # mujoco.MjModel
+    for name, s in mm.mass_scale.items():
+        b = m.body(name).id  # type: ignore[attr-defined]
+        m.body_mass[b] *= s  # type: ignore[attr-defined]
+        m.body_inertia[b] *= s  # type: ignore[attr-defined]
+    for name, d in mm.com_offset_m.items():
+        b = m.body(name).id  # type: ignore[attr-defined]
+        m.body_ipos[b] += np.asarray(d)  # type: ignore[attr-defined]
+    if mm.payload_kg > 0.0:
+        b = m.body(PAYLOAD_BODY).id  # type: ignore[attr-defined]
+        m0, c0 = float(m.body_mass[b]), m.body_ipos[b].copy()  # type: ignore[attr-defined]
+        p = np.asarray(mm.payload_pos_m)
+        mt = m0 + mm.payload_kg
+        c = (m0 * c0 + mm.payload_kg * p) / mt
+        # inertia about the new CoM, principal axes kept (the body's box is axis-aligned)
+        d0, dp = c0 - c, p - c
+        par = lambda mass, r: mass * (np.dot(r, r) - r * r)  # noqa: E731 (diagonal of the parallel-axis term)
+        m.body_inertia[b] = m.body_inertia[b] + par(m0, d0) + par(mm.payload_kg, dp)  # type: ignore[attr-defined]
+        m.body_mass[b] = mt  # type: ignore[attr-defined]
+        m.body_ipos[b] = c  # type: ignore[attr-defined]
+    data = mujoco.MjData(m)
+    mujoco.mj_setConst(m, data)
+
+
+# -------------------------------------------------------------------- sensors
+@dataclass
+class SensorErrors:
+    """Biases and offsets of the realistic sensors, drifting as random walks."""
+
+    gyro_bias: np.ndarray
+    """rad/s (3,)"""
+    accel_bias: np.ndarray
+    """m/s^2 (3,)"""
+    ft_offset: dict[str, np.ndarray]
+    """Side -> wrench offset (6,), N and N m, in the sensor frame."""
+    cfg: SensorModelConfig = field(repr=False, default_factory=SensorModelConfig)
+
+    @staticmethod
+    def draw(cfg: SensorModelConfig, rng: np.random.Generator) -> SensorErrors:
+        ft = {}
+        for s in ("r", "l"):
+            ft[s] = np.concatenate(
+                (rng.normal(0.0, cfg.ft_force_offset_std_n, 3), rng.normal(0.0, cfg.ft_torque_offset_std_nm, 3))
+            )
+        return SensorErrors(
+            rng.normal(0.0, cfg.gyro_bias_std_rad_s, 3), rng.normal(0.0, cfg.accel_bias_std_m_s2, 3), ft, cfg
+        )
+
+    def drift(self, dt: float, rng: np.random.Generator) -> None:
+        """Advance the random walks by ``dt`` seconds."""
+        c, r = self.cfg, math.sqrt(dt)
+        if c.gyro_bias_walk_rad_s > 0:
+            self.gyro_bias += rng.normal(0.0, c.gyro_bias_walk_rad_s * r, 3)
+        for s in ("r", "l"):
+            if c.ft_force_drift_n > 0:
+                self.ft_offset[s][:3] += rng.normal(0.0, c.ft_force_drift_n * r, 3)
+            if c.ft_torque_drift_nm > 0:
+                self.ft_offset[s][3:] += rng.normal(0.0, c.ft_torque_drift_nm * r, 3)
+
+
+def quantize(q: np.ndarray, bits: int) -> np.ndarray:
+    """Joint angles (rad) read by an encoder of ``bits`` bits per turn (0: as is)."""
+    if bits <= 0:
+        return q
+    lsb = 2.0 * math.pi / (1 << bits)
+    return np.round(q / lsb) * lsb
+
+
+class SensorPipe:
+    """One sensor's first-order low-pass and latency, sampled every physics step.
+
+    ``sample(x)`` after every physics step; ``read()`` gives the filtered value
+    ``latency`` steps old (the newest if 0).
+    """
+
+    def __init__(self, dim: int, step_s: float, bandwidth_hz: float, latency_s: float) -> None:
+        self.a = 1.0 - math.exp(-2.0 * math.pi * bandwidth_hz * step_s) if bandwidth_hz > 0 else 1.0
+        self.lag = int(round(latency_s / step_s))
+        self.y = np.zeros(dim)
+        self._ring = np.zeros((self.lag + 1, dim))
+        self._i = 0
+        self._primed = False
+
+    def reset(self, x: np.ndarray) -> None:
+        self.y[:] = x
+        self._ring[:] = x
+        self._primed = True
+
+    def sample(self, x: np.ndarray) -> None:
+        if not self._primed:
+            self.reset(x)
+        self.y += self.a * (x - self.y)
+        self._i = (self._i + 1) % len(self._ring)
+        self._ring[self._i] = self.y
+
+    def read(self) -> np.ndarray:
+        return self._ring[(self._i - self.lag) % len(self._ring)].copy()
