@@ -508,19 +508,30 @@ class TrialRequest(Struct, kw_only=True, forbid_unknown_fields=True):
     overrides: dict[str, float] = {}
     pushes: list[Push] = []
     gains: dict[str, Any] = {}
+    plant: Literal["realistic", "ideal"] | None = None
+    """None: the worker's configured plant."""
 
 
 class TrialResult(Struct, kw_only=True):
-    """The figures of a run, as ``liptrack run --json`` gives them."""
+    """The figures of a run, as ``liptrack run --json`` gives them (truth-based
+    but for the ``est_`` ones)."""
 
     v: int = SCHEMA_VERSION
+    plant: str = "unknown"
     fell: bool
     fall_time_s: float | None = None
     steps_completed: int = 0
     distance_m: float = 0.0
     yaw_deg: float = 0.0
-    zmp_rms_m: float | None = None
     com_rms_m: float | None = None
+    zmp_rms_m: float | None = None
+    zmp_mod_rms_m: float | None = None
+    foot_err_max_m: float | None = None
+    com_max_m: float | None = None
+    start_offset_m: float | None = None
+    est_com_rms_m: float | None = None
+    est_zmp_rms_m: float | None = None
+    physics_errors: int = 0
     ticks: int = 0
     late_ticks: int = 0
     wall_s: float = 0.0

@@ -19,12 +19,23 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         description="Run an experiment of the paper in lockstep (emulator and controller processes), "
         "record its sessions under DIR/sessions, write DIR/NAME.json and PNG plots.",
     )
-    p.add_argument("name", choices=["step-response", "walk", "turn", "pavement", "push-sweep", "all"])
+    p.add_argument("name", choices=["step-response", "walk", "turn", "pavement", "push-sweep", "robustness", "all"])
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
-        "--workers", type=int, default=1, metavar="N", help="push-sweep: trials in parallel on this machine (0: none)"
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="push-sweep, robustness: trials in parallel on this machine (0: none)",
+    )
+    p.add_argument("--seeds", type=int, default=10, metavar="N", help="robustness: seeds SEED .. SEED+N-1 (default 10)")
+    p.add_argument(
+        "--plants",
+        default="realistic",
+        metavar="LIST",
+        help="robustness: plants to run, comma-separated: realistic, ideal (default realistic)",
     )
     p.add_argument("--short", action="store_true", help="a quick, rough version (fewer steps, coarse sweep)")
     g = p.add_argument_group(
@@ -67,7 +78,17 @@ def _experiment_run(args: argparse.Namespace) -> int:
 
         try:
             with _trial_pool(args) as pool:
-                figs = run_experiment(args.name, Path(args.out), args.seed, progress, args.workers, args.short, pool)
+                figs = run_experiment(
+                    args.name,
+                    Path(args.out),
+                    args.seed,
+                    progress,
+                    args.workers,
+                    args.short,
+                    pool,
+                    args.seeds,
+                    _plants(args.plants),
+                )
         except (RuntimeError, ValueError) as e:
             print(f"liptrack experiment: {e}", file=sys.stderr)
             return 1
@@ -77,6 +98,14 @@ def _experiment_run(args: argparse.Namespace) -> int:
         _print_figures(args.name, figs)
         print(f"figures and plots in {args.out}")
     return 0
+
+
+def _plants(text: str) -> tuple[str, ...]:
+    out = tuple(p.strip() for p in text.split(",") if p.strip())
+    bad = [p for p in out if p not in ("realistic", "ideal")]
+    if bad or not out:
+        raise ValueError(f"--plants: expected realistic and/or ideal, got {text!r}")
+    return out
 
 
 @contextlib.contextmanager

@@ -25,7 +25,7 @@ from liptrack import wire
 from liptrack.lab.run import RunOptions, RunResult, run_scenario
 from liptrack.lab.trials import TrialPool
 
-EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep")
+EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep", "robustness")
 DT = 0.005
 MASS = 43.0
 Z_C = 0.87
@@ -54,16 +54,6 @@ def _run(opts: RunOptions, out: Path, name: str, progress: Progress | None) -> R
     if not res.ok:
         raise RuntimeError(f"{name}: {res.error}")
     return res
-
-
-def _world(m: wire.Telemetry, p: list[float] | None) -> tuple[float, float] | None:
-    if p is None:
-        return None
-    from liptrack.session.scene import world_of_ground
-
-    o, yaw = world_of_ground(m)
-    c, s = math.cos(yaw), math.sin(yaw)
-    return o[0] + c * p[0] - s * p[1], o[1] + s * p[0] + c * p[1]
 
 
 # ----------------------------------------------------------------- step-response
@@ -268,6 +258,34 @@ def plot_step_response(figs: dict[str, Any], series: dict[str, dict[str, np.ndar
 
 
 # -------------------------------------------------------------------- walking
+def truth_series(res: RunResult) -> dict[str, np.ndarray]:
+    """The walk from truth, tick by tick while the first pattern plays: time (s
+    from its start), truth CoM and centre of pressure, and the pattern's CoM
+    and ZMP placed in the world (as :mod:`liptrack.lab.truth_figures` does)."""
+    from liptrack.lab.truth_figures import place
+
+    pats = res.data.get("patterns") or []
+    if not pats:
+        return {}
+    pi = pats[0]
+    by_tick = {(m.reset_count, m.tick): m for m in res.data["truth"]}
+    com_p = place(pi.world_from_pattern, np.asarray(pi.com)[:, :2])
+    zmp_p = place(pi.world_from_pattern, np.asarray(pi.zmp))
+    rows = []
+    fall = res.fall_time_s
+    for i in range(len(pi.com)):
+        tr = by_tick.get((pi.reset_count, pi.tick + i * pi.stride))
+        if tr is None:
+            continue
+        t = i * pi.stride * pi.dt
+        if fall is not None and t >= fall:
+            break
+        cop = tr.cop if tr.cop is not None else (np.nan, np.nan)
+        rows.append((t, tr.com[0], tr.com[1], cop[0], cop[1], *com_p[i], *zmp_p[i]))
+    a = np.array(rows, dtype=float).reshape(-1, 9)
+    return {"t": a[:, 0], "com": a[:, 1:3], "cop": a[:, 3:5], "com_ref": a[:, 5:7], "zmp_ref": a[:, 7:9]}
+
+
 def _walk_like(
     name: str,
     out: Path,
@@ -276,33 +294,30 @@ def _walk_like(
     title: str,
     extra: Callable[[Any, RunResult], None] | None = None,
 ) -> dict[str, Any]:
+    """Run it and plot it like Figs. 12-13 and 15, from truth: the realised CoM
+    and centre of pressure against the pattern's, in the world."""
     res = _run(opts, out, name, progress)
-    tele = [m for m in res.data["tele"] if m.state == "walking"]
     figs = res.as_dict()
-    if not tele:
+    ser = truth_series(res)
+    if not ser or not len(ser["t"]):
         return figs
     plt = _plt()
-    t0 = res.data["t0_tick"]
-    ts = np.array([(m.tick - t0) * DT for m in tele])
-    com = np.array([_world(m, m.com) for m in tele])
-    com_r = np.array([_world(m, m.com_ref) for m in tele])
-    zr = np.array([_world(m, m.zmp_ref) for m in tele])
-    zm = np.array([_world(m, m.zmp_meas) if m.zmp_meas else (np.nan, np.nan) for m in tele], dtype=float)
+    ts, com, com_r, zr, zm = ser["t"], ser["com"], ser["com_ref"], ser["zmp_ref"], ser["cop"]
     fig = plt.figure(figsize=(12, 8))
     ax = fig.add_subplot(3, 1, 1)
     ax.plot(com_r[:, 0], com_r[:, 1], "k", lw=0.8, label="CoM (pattern)")
     ax.plot(zr[:, 0], zr[:, 1], "r", lw=0.8, label="ZMP (pattern)")
-    ax.plot(com[:, 0], com[:, 1], "k", lw=2, label="CoM (realised)")
-    ax.plot(zm[:, 0], zm[:, 1], "r", lw=1.2, alpha=0.6, label="ZMP (measured)")
+    ax.plot(com[:, 0], com[:, 1], "k", lw=2, label="CoM (truth)")
+    ax.plot(zm[:, 0], zm[:, 1], "r", lw=1.2, alpha=0.6, label="CoP (truth)")
     ax.set_aspect("equal")
-    ax.set_title(f"{title}: top view [m]")
+    ax.set_title(f"{title}: top view, world [m], from the emulator's truth")
     ax.legend(fontsize=7, ncol=4)
     for k, lbl in ((0, "sagittal (x)"), (1, "lateral (y)")):
         ax = fig.add_subplot(3, 1, 2 + k)
         ax.plot(ts, com_r[:, k], "k", lw=0.8, label="CoM pattern")
         ax.plot(ts, zr[:, k], "r", lw=0.8, label="ZMP pattern")
-        ax.plot(ts, com[:, k], "k", lw=2, label="CoM")
-        ax.plot(ts, zm[:, k], "r", lw=1, alpha=0.6, label="ZMP")
+        ax.plot(ts, com[:, k], "k", lw=2, label="CoM (truth)")
+        ax.plot(ts, zm[:, k], "r", lw=1, alpha=0.6, label="CoP (truth)")
         ax.set_ylabel(f"{lbl} [m]")
         ax.legend(fontsize=7, ncol=4)
     ax.set_xlabel("time [s]")
@@ -310,15 +325,8 @@ def _walk_like(
     fig.savefig(out / f"{name}.png", dpi=110)
     plt.close(fig)
     figs["plot"] = f"{name}.png"
-    err_c = np.linalg.norm(com - com_r, axis=1)
     ok = ~np.isnan(zm[:, 0])
-    err_z = np.linalg.norm(zm[ok] - zr[ok], axis=1)
-    figs.update(
-        com_rms_m=float(np.sqrt(np.mean(err_c**2))),
-        com_max_m=float(err_c.max()),
-        zmp_rms_m=float(np.sqrt(np.mean(err_z**2))),
-        zmp_max_m=float(err_z.max()),
-    )
+    figs["zmp_max_m"] = float(np.linalg.norm(zm[ok] - zr[ok], axis=1).max()) if ok.any() else None
     if extra is not None:
         extra(figs, res)
     return figs
@@ -394,15 +402,13 @@ def pavement(
         tele = [m for m in res.data["tele"] if m.state == "walking"]
         t0 = res.data["t0_tick"]
         ts = np.array([(m.tick - t0) * DT for m in tele])
-        if tele:
-            com = np.array([_world(m, m.com)[0] for m in tele])
-            zm = np.array([(_world(m, m.zmp_meas) or (np.nan, np.nan))[0] for m in tele])
-            zr = np.array([_world(m, m.zmp_ref)[0] for m in tele])
+        ser = truth_series(res)
+        if tele and ser:
             ax = axes[0, col]
-            ax.plot(ts, com, "k", lw=2, label="CoM")
-            ax.plot(ts, zm, "r", lw=1, alpha=0.7, label="ZMP")
-            ax.plot(ts, zr, "r", lw=0.6, ls="--", label="ZMP pattern")
-            ax.set_title(f"{terrain}: walking direction [m] (Fig. 18a)")
+            ax.plot(ser["t"], ser["com"][:, 0], "k", lw=2, label="CoM (truth)")
+            ax.plot(ser["t"], ser["cop"][:, 0], "r", lw=1, alpha=0.7, label="CoP (truth)")
+            ax.plot(ser["t"], ser["zmp_ref"][:, 0], "r", lw=0.6, ls="--", label="ZMP pattern")
+            ax.set_title(f"{terrain}: walking direction, world [m] (Fig. 18a)")
             ax.legend(fontsize=7)
             ax = axes[1, col]
             ax.plot(ts, np.degrees([m.foot_r[1] for m in tele]), label="right ankle pitch control")
@@ -586,10 +592,13 @@ def run_experiment(
     workers: int = 1,
     short: bool = False,
     pool: TrialPool | None = None,
+    seeds: int = 10,
+    plants: tuple[str, ...] = ("realistic",),
 ) -> dict[str, Any]:
     """Run one experiment (or ``all``); ``short`` is a quick, rough version for
-    tests. push-sweep's trials run on ``pool`` if given, else on ``workers``
-    local pairs."""
+    tests. push-sweep's and robustness's trials run on ``pool`` if given, else
+    on ``workers`` local pairs; robustness runs ``seeds`` seeds from ``seed``
+    on each of ``plants``."""
     out.mkdir(parents=True, exist_ok=True)
     if name == "step-response":
         figs = step_response(out, seed, progress)
@@ -605,8 +614,12 @@ def run_experiment(
             if short
             else push_sweep(out, seed, progress, workers=workers, pool=pool)
         )
+    elif name == "robustness":
+        from liptrack.lab.robustness import robustness
+
+        figs = robustness(out, seed, progress, workers, short, 2 if short else seeds, plants, pool)
     elif name == "all":
-        figs = {n: run_experiment(n, out, seed, progress, workers, short, pool) for n in EXPERIMENTS}
+        figs = {n: run_experiment(n, out, seed, progress, workers, short, pool, seeds, plants) for n in EXPERIMENTS}
         (out / "summary.md").write_text(summary_markdown(figs))
     else:
         raise ValueError(f"unknown experiment {name!r}; one of {', '.join((*EXPERIMENTS, 'all'))}")

@@ -356,6 +356,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
             "truth": state["truth_full"],
             "tele": state["tele"],
             "events": state["events"],
+            "patterns": state["patterns"],
             "t0_tick": state["t0_tick"],
         }
     return res

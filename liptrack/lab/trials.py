@@ -50,6 +50,7 @@ def request_of(opts: RunOptions, trial_id: str) -> wire.TrialRequest:
         overrides={k: float(v) for k, v in opts.overrides.items()},
         pushes=[wire.Push(at_s=at, force=list(f), duration_s=d) for at, f, d in opts.pushes],
         gains=dict(opts.gains),
+        plant=opts.plant,  # type: ignore[arg-type]
     )
 
 
@@ -64,6 +65,7 @@ def options_of(req: wire.TrialRequest) -> RunOptions:
         overrides=dict(req.overrides),
         pushes=[(p.at_s, (p.force[0], p.force[1], p.force[2]), p.duration_s) for p in req.pushes],
         gains=dict(req.gains),
+        plant=req.plant,
     )
 
 
