@@ -76,6 +76,18 @@ class SimService:
         faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
         self.link = FaultyLink(faults, self.pub_sensors.put) if faults.active else None
 
+    def announce_plant(self) -> None:
+        """The drawn robot, for logs (the controller never reads it)."""
+        e = self.emu
+        data: dict[str, object] = {"plant": self.scfg.plant, "seed": self.scfg.seed}
+        if e.mismatch is not None:
+            data["mismatch"] = e.mismatch.as_dict()
+            data["delay_ticks"] = self.scfg.realistic.delay_ticks
+            data["gyro_bias_rad_s"] = e.errors.gyro_bias.round(6).tolist()
+            data["accel_bias_m_s2"] = e.errors.accel_bias.round(6).tolist()
+            data["ft_offset"] = {s: v.round(4).tolist() for s, v in e.errors.ft_offset.items()}
+        self.event("plant", f"plant {self.scfg.plant}, seed {self.scfg.seed}", **data)
+
     # ------------------------------------------------------------ callbacks
     def _on_query(self, query: zenoh.Query) -> None:
         self.requests.put(query)
@@ -211,6 +223,7 @@ class SimService:
             self.event(
                 "reset", f"robot reset (terrain {e.terrain.spec})", terrain=e.terrain.spec, reset_count=e.reset_count
             )
+            self.announce_plant()
             self.state = "waiting"
             self.last_cmd_wall = time.monotonic()
             return wire.SimControlReply(ok=True, status=self.status()), True
@@ -231,6 +244,7 @@ class SimService:
 
     # ----------------------------------------------------------------- loops
     def run_lockstep(self, stop: threading.Event) -> None:
+        self.announce_plant()
         self.publish_sensors()
         self.maybe_status(force=True)
         last_pub = time.monotonic()
@@ -260,6 +274,7 @@ class SimService:
             self.maybe_status()
 
     def run_realtime(self, stop: threading.Event) -> None:
+        self.announce_plant()
         dt = self.emu.dt
         self.last_cmd_wall = time.monotonic()
         next_t = time.perf_counter()
