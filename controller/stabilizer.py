@@ -55,6 +55,7 @@ from controller.posture_force.foot_torque import (
 )
 from controller.posture_force.force_difference import (
     ForceDiffParams,
+    ankle_heights,
     force_difference_step,
     modified_pelvis_rotation,
     pelvis_roll,
@@ -293,6 +294,7 @@ class Stabilizer:
                 poly_l,
                 kin.mass,
                 fz_meas=(float(fr_g[2]), float(fl_g[2])) if g.distribute_measured else None,
+                split=g.torque_split,
             )
             # foot torque targets in each sole's frame (reaction torques about the sole point)
             tau_ref_r = Rr_g.T @ dist.tau_r
@@ -330,8 +332,20 @@ class Stabilizer:
                 _follow(out, "r", fr.p_l, fr.rot_l, out.rot_l)
             elif support == "right":
                 _follow(out, "l", fr.p_r, fr.rot_r, out.rot_r)
-            phi = pelvis_roll(st.z_ctrl, kin.hip_distance)  # eq. (21)
-            out.rot_b = modified_pelvis_rotation(fr.rot_b, phi)
+            if g.force_method == "ankle_height":  # eqs. (19)-(20), Fig. 7a
+                phi = 0.0
+                zr, zl = ankle_heights(out.p_r[2], out.p_l[2], st.z_ctrl)
+                out.p_r = np.array([out.p_r[0], out.p_r[1], zr])
+                out.p_l = np.array([out.p_l[0], out.p_l[1], zl])
+            else:  # eq. (21), Fig. 7b
+                phi = pelvis_roll(st.z_ctrl, kin.hip_distance)
+                out.rot_b = modified_pelvis_rotation(fr.rot_b, phi)
+            if g.com_follow > 0.0:
+                # liptrack's addition: the commanded body follows the estimated CoM
+                # deviation, so the servos do not pull it back (the CoM moves
+                # freely but for the foot torque control, Section IV-B)
+                dev = G_d.vec_to_parent(np.array([c[0] - c_ref[0], c[1] - c_ref[1], 0.0]))
+                out.p_b = out.p_b + g.com_follow * dev
             out.rot_c = modified_chest_rotation(fr.rot_c, st.chest)  # eq. (3)
             land = landing_step(
                 st.landing,

@@ -364,8 +364,8 @@ class Dashboard:
         g = self.server.gui
         with self.gui_param_box:
             for name, d in self.form.describe.items():
-                v = self.form.current.get(name)
-                label = f"{name} [{d['unit']}]" if d.get("unit") else name
+                v = self.form.shown(name)
+                label = (f"{name} [{d['unit']}]" if d.get("unit") else name) + self.form.label_note(name)
                 rng = ""
                 if d.get("min") is not None:
                     rng = f" ({d['min']:g} .. {d['max']:g})"
@@ -373,7 +373,7 @@ class Dashboard:
                     h = g.add_checkbox(label, initial_value=bool(v), hint=d["doc"])
                 elif d["kind"] == "choice":
                     h = g.add_dropdown(label, tuple(d["choices"]), initial_value=str(v), hint=d["doc"])
-                elif d["kind"] == "vec3":
+                elif d["kind"] in ("vec3", "poles"):
                     if v is None:
                         v = [0.0, 0.0, 0.0]
                     h = g.add_vector3(label, initial_value=tuple(float(x) for x in v), step=0.001, hint=d["doc"] + rng)
@@ -383,7 +383,7 @@ class Dashboard:
 
     def _show_params(self) -> None:
         for name, h in self.gui_params.items():
-            v = self.form.current.get(name)
+            v = self.form.shown(name)
             if v is None:
                 continue
             h.value = tuple(v) if isinstance(v, list) else v
@@ -394,8 +394,6 @@ class Dashboard:
         out: dict[str, Any] = {}
         for name, h in self.gui_params.items():
             v = h.value
-            if name == "K" and self.form.current.get("K") is None and tuple(v) == (0.0, 0.0, 0.0):
-                continue
             out[name] = list(v) if isinstance(v, tuple) else v
         return out
 

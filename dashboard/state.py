@@ -177,11 +177,49 @@ class ParamForm:
             if reply.get(k) is not None:
                 self.implied[k] = reply[k]
 
+    def omega_pole(self) -> float:
+        """-omega_c = -sqrt(g / z_c) for the current z_c (what "omega" stands for)."""
+        return -math.sqrt(9.81 / float(self.current.get("z_c") or 0.87))
+
+    def shown(self, name: str) -> Any:
+        """The value a control shows: K in force when K follows the poles (not
+        zeros), poles with "omega" as its number."""
+        v = self.current.get(name)
+        if name == "K" and v is None:
+            return list(self.implied.get("K") or [0.0, 0.0, 0.0])
+        if name == "poles" and isinstance(v, list):
+            return [self.omega_pole() if x == "omega" else x for x in v]
+        return v
+
+    def label_note(self, name: str) -> str:
+        """What to add to a control's label: K following the poles, omega poles."""
+        v = self.current.get(name)
+        if name == "K" and v is None:
+            return " (follows the poles)"
+        if name == "poles" and isinstance(v, list) and "omega" in v:
+            return " (omega = -sqrt(g/z_c), follows z_c)"
+        return ""
+
     def changes(self, edited: dict[str, Any]) -> dict[str, Any]:
-        """The set to send: the edited values that differ from the current ones."""
+        """The set to send: the edited values that differ from the current ones
+        (K and omega poles compared with what is shown, so an untouched control
+        sends nothing, and an untouched omega pole stays "omega")."""
         out = {}
         for k, v in edited.items():
             cur = self.current.get(k)
+            if k == "K" and cur is None:
+                shown = self.shown("K")
+                if isinstance(v, list) and any(abs(float(a) - float(b)) > 1e-9 for a, b in zip(v, shown)):
+                    out[k] = [float(x) for x in v]
+                continue
+            if k == "poles" and isinstance(v, list) and isinstance(cur, list):
+                shown = self.shown("poles")
+                if any(abs(float(a) - float(b)) > 1e-9 for a, b in zip(v, shown)):
+                    out[k] = [
+                        c if c == "omega" and abs(float(a) - float(b)) <= 1e-9 else float(a)
+                        for a, b, c in zip(v, shown, cur)
+                    ]
+                continue
             if isinstance(v, list) and isinstance(cur, list):
                 if any(abs(float(a) - float(b)) > 1e-12 for a, b in zip(v, cur)):
                     out[k] = [float(x) for x in v]

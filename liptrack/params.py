@@ -14,15 +14,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Any
+from typing import Any, Literal
+
+Pole = float | Literal["omega"]
+"""A closed-loop pole of eq. (27), 1/s, or ``"omega"``: -omega_c = -sqrt(g / z_c),
+which follows z_c."""
 
 
 @dataclass(frozen=True)
 class Gains:
     """Every gain and time constant of the stabilizer (SI units)."""
 
-    poles: tuple[float, float, float] = (-13.0, -3.0, -3.357955)
-    """Closed-loop poles of eq. (27), 1/s (the paper: -13, -3, -omega_c)."""
+    poles: tuple[Pole, Pole, Pole] = (-13.0, -3.0, "omega")
+    """Closed-loop poles of eq. (27), 1/s (the paper: -13, -3, -omega_c);
+    ``"omega"`` stands for -omega_c and follows z_c."""
     K: tuple[float, float, float] | None = None
     """State feedback of eq. (26) set directly; None = placed from ``poles``."""
     t_p: float = 0.05
@@ -54,6 +59,20 @@ class Gains:
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
     """Force difference time constant T, s."""
+    com_follow: float = 0.0
+    """Share of the estimated CoM deviation from the pattern (x - x^d) that the
+    commanded pelvis follows (liptrack's addition, 0 = the paper). With 1 the
+    position servos no longer pull the body back to the pattern, so the CoM
+    "moves freely because of the foot torque control" as Section IV-B assumes:
+    standing, the realised ZMP then follows eq. (22) with the commanded k_d
+    (see docs/equations.md). Off by default: walking, it raised the ZMP error."""
+    torque_split: str = "printed"
+    """Eqs. (10)-(13) as printed (``printed``), or ``cop``: each foot's CoP target
+    at its closest point to the ZMP (2 cm inside), both shifted so the feet's
+    wrenches put the ZMP at p^d*, each kept inside its own sole."""
+    force_method: Literal["pelvis_roll", "ankle_height"] = "pelvis_roll"
+    """How z_ctrl of eq. (18) is realised: the pelvis roll of eq. (21) (Fig. 7b,
+    the paper's choice) or the ankle heights of eqs. (19)-(20) (Fig. 7a)."""
     distribute_measured: bool = True
     """Eq. (9) with the measured vertical foot forces (True) or with the targets of
     eqs. (4)-(5) (False, as printed)."""
@@ -100,7 +119,7 @@ class LandingParams:
 
 @dataclass(frozen=True)
 class Spec:
-    kind: str  # "float", "bool", "vec3", "choice"
+    kind: str  # "float", "bool", "vec3", "poles" (a vec3 that may hold "omega"), "choice"
     lo: float = -math.inf
     hi: float = math.inf
     unit: str = ""
@@ -111,7 +130,9 @@ class Spec:
 
 
 SPECS: dict[str, Spec] = {
-    "poles": Spec("vec3", -200.0, -0.05, "1/s", "closed-loop poles of eq. (27); complex not supported here"),
+    "poles": Spec(
+        "poles", -200.0, -0.05, "1/s", 'closed-loop poles of eq. (27); "omega" = -omega_c, following z_c'
+    ),
     "K": Spec("vec3", -100.0, 100.0, "m/m, m/(m/s), m/m", "state feedback of eq. (26); null = from the poles"),
     "t_p": Spec("float", 0.005, 0.5, "s", "ZMP delay T_p, eq. (22)"),
     "z_c": Spec("float", 0.5, 1.2, "m", "CoM height z_c, eq. (23)"),
@@ -130,8 +151,17 @@ SPECS: dict[str, Spec] = {
     ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
+    "com_follow": Spec("float", 0.0, 1.0, "", "share of the CoM deviation the commanded pelvis follows (0: paper)"),
+    "torque_split": Spec(
+        "choice", doc="eqs. (10)-(13) as printed, or per-foot CoP targets inside each sole", choices=("printed", "cop")
+    ),
     "stabilizer": Spec("bool", doc="stabilizer on (false: the pattern is played open loop)"),
     "distribute_measured": Spec("bool", doc="eq. (9) with the measured foot forces (false: with the targets)"),
+    "force_method": Spec(
+        "choice",
+        doc="z_ctrl by pelvis roll (eq. 21, the paper's) or by ankle heights (eqs. 19-20)",
+        choices=("pelvis_roll", "ankle_height"),
+    ),
     "law": Spec(
         "choice", doc="CoM/ZMP law: eq. (26) tracking or eq. (24) step response", choices=("tracking", "step_response")
     ),
@@ -219,13 +249,16 @@ def validate_ranges(current: ParamSet, request: Any) -> ParamSet:
             if v not in spec.choices:
                 raise ParamError(f"{name}: must be one of {list(spec.choices)}, got {v!r}")
             val = v
-        elif spec.kind == "vec3":
+        elif spec.kind in ("vec3", "poles"):
             if v is None and name == "K":
                 val = None
             else:
                 if not isinstance(v, list | tuple) or len(v) != 3:
                     raise ParamError(f"{name}: expected a list of 3 numbers, got {v!r}")
-                val = tuple(_num(f"{name}[{i}]", x, spec) for i, x in enumerate(v))
+                val = tuple(
+                    x if (spec.kind == "poles" and x == "omega") else _num(f"{name}[{i}]", x, spec)
+                    for i, x in enumerate(v)
+                )
         else:
             val = _num(name, v, spec)
         changes[spec.group][spec.field or name] = val

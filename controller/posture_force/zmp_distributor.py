@@ -31,6 +31,14 @@ import numpy as np
 from liptrack.maths.geometry import closest_point, contains, project_on_line
 from liptrack.maths.rotations import cross3
 
+SPLIT_MARGIN = 0.02
+"""``split="cop"``: the feet's CoP targets start this far inside their soles, m."""
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.hypot(v[0], v[1]))
+    return v / n if n > 1e-9 else np.zeros(2)
+
 
 @dataclass(frozen=True)
 class Distribution:
@@ -47,6 +55,9 @@ class Distribution:
     """tau_R + tau_L (eq. 9)."""
     case: str
     """'right', 'left' (ZMP inside that foot) or 'between' (eqs. 7, 10-13)."""
+    clipped: bool = False
+    """``split="cop"``: a CoP target had to be pulled back into its sole (the
+    wrenches then miss p^d* by what was cut)."""
 
 
 def distribute(
@@ -58,6 +69,7 @@ def distribute(
     mass: float,
     g: float = 9.81,
     fz_meas: tuple[float, float] | None = None,
+    split: str = "printed",
 ) -> Distribution:
     """Distribute the reference ZMP ``p_zmp`` (x, y on the ground) to the feet.
 
@@ -65,6 +77,12 @@ def distribute(
     height). ``poly_r``, ``poly_l``: the feet's support polygons (CCW, (N, 2)),
     None for a foot in the air. ``mass`` kg, ``g`` m/s^2 (eqs. 4-5 use
     f = -alpha M g with the gravity vector g = (0, 0, -g)).
+
+    ``split``: ``printed`` for eqs. (10)-(13); ``cop`` (liptrack's alternative,
+    double support between the feet only): each foot's CoP target is its
+    closest point to the ZMP moved ``SPLIT_MARGIN`` inside, both shifted by the
+    same vector so that the feet's wrenches put the ZMP at ``p_zmp``, each
+    then kept inside its own polygon.
     """
     pz = np.array([p_zmp[0], p_zmp[1], 0.0])
     p_r = np.asarray(p_r, dtype=float)
@@ -97,6 +115,8 @@ def distribute(
         fl_m = np.array([0.0, 0.0, max(0.0, fz_meas[1])]) if poly_l is not None else np.zeros(3)
         tau_0 = -cross3(p_r - pz, fr_m) - cross3(p_l - pz, fl_m)
 
+    if split == "cop" and poly_r is not None and poly_l is not None:
+        return _cop_split(pz, p_r, p_l, poly_r, poly_l, f_r, f_l, alpha, case, tau_0, fz_meas)
     if case == "right":
         tau_r, tau_l = tau_0, np.zeros(3)  # eq. (6) with alpha = 1
     elif case == "left":
@@ -110,9 +130,56 @@ def distribute(
         t0x, t0y = float(tau_0 @ ex), float(tau_0 @ ey)
         tr_y = alpha * t0y  # eq. (10)
         tl_y = (1.0 - alpha) * t0y  # eq. (11)
+        # eqs. (12)-(13) as printed. With liptrack's reaction torques this gives
+        # tau_0x' < 0 (the ZMP wants to move right of where the forces put it)
+        # to the right foot, whose CoP then moves outward, possibly beyond its
+        # edge; the inward choice (the inequality flipped) is a positive
+        # feedback through the closed chain of the two legs in double support
+        # (docs/equations.md, "The x' torque split")
         tr_x = t0x if t0x < 0 else 0.0  # eq. (12)
         tl_x = 0.0 if t0x < 0 else t0x  # eq. (13)
         tau_r = tr_x * ex + tr_y * ey
         tau_l = tl_x * ex + tl_y * ey
         # the z components of tau_0 are not distributed (foot yaw is not controlled)
     return Distribution(alpha=alpha, f_r=f_r, f_l=f_l, tau_r=tau_r, tau_l=tau_l, tau_0=tau_0, case=case)
+
+
+def _cop_split(
+    pz: np.ndarray,
+    p_r: np.ndarray,
+    p_l: np.ndarray,
+    poly_r: np.ndarray,
+    poly_l: np.ndarray,
+    f_r: np.ndarray,
+    f_l: np.ndarray,
+    alpha: float,
+    case: str,
+    tau_0: np.ndarray,
+    fz_meas: tuple[float, float] | None,
+) -> Distribution:
+    """``split="cop"`` in double support: per-foot CoP targets inside the soles."""
+    fr_t = f_r if fz_meas is None else np.array([0.0, 0.0, max(0.0, fz_meas[0])])
+    fl_t = f_l if fz_meas is None else np.array([0.0, 0.0, max(0.0, fz_meas[1])])
+    w = fr_t[2] + fl_t[2]
+    beta = fr_t[2] / w if w > 1e-6 else alpha
+    z2 = pz[:2]
+    cs = []
+    for poly, p in ((poly_r, p_r), (poly_l, p_l)):
+        c = z2.copy() if contains(poly, z2) else np.asarray(closest_point(poly, z2), dtype=float)
+        c = c + SPLIT_MARGIN * _unit(p[:2] - c) if np.hypot(*(p[:2] - c)) > SPLIT_MARGIN else p[:2].copy()
+        cs.append(c)
+    r = z2 - (beta * cs[0] + (1.0 - beta) * cs[1])
+    clipped = False
+    out = []
+    for c, poly in zip(cs, (poly_r, poly_l)):
+        c = c + r
+        if not contains(poly, c):
+            c = np.asarray(closest_point(poly, c), dtype=float)
+            clipped = True
+        out.append(np.array([c[0], c[1], 0.0]))
+    tau_r = cross3(out[0] - p_r, fr_t)
+    tau_l = cross3(out[1] - p_l, fl_t)
+    tau_r[2] = tau_l[2] = 0.0
+    return Distribution(
+        alpha=alpha, f_r=f_r, f_l=f_l, tau_r=tau_r, tau_l=tau_l, tau_0=tau_0, case=case, clipped=clipped
+    )

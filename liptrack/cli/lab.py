@@ -38,6 +38,12 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         help="robustness: plants to run, comma-separated: realistic, ideal (default realistic)",
     )
     p.add_argument("--short", action="store_true", help="a quick, rough version (fewer steps, coarse sweep)")
+    p.add_argument(
+        "--apply",
+        action="store_true",
+        help="step-response: write the identified T_p into DIR/identified-gains.toml (load with --config) "
+        "and plot the model before and after",
+    )
     g = p.add_argument_group(
         "push-sweep on other hosts",
         "Trials also run on every `liptrack worker` found on the Zenoh network, e.g. through a router: "
@@ -47,13 +53,23 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     add_network(g, "reach the workers through")
     g.add_argument("--min-workers", type=int, default=1, metavar="N", help="wait for N workers before starting")
     g.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for them, s")
-    g.add_argument("--config", metavar="FILE", help="TOML config (network settings)")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="TOML config for every run of the experiment (and the network settings); default config/liptrack.toml",
+    )
     p.set_defaults(func=_experiment_run)
 
 
 def _experiment_run(args: argparse.Namespace) -> int:
     import json
+    import os
     from pathlib import Path
+
+    if args.config:
+        # every emulator and controller the experiment starts reads it ($LIPTRACK_CONFIG)
+        load_config(args.config)  # a bad file is an error now, not in every run
+        os.environ["LIPTRACK_CONFIG"] = str(Path(args.config).resolve())
 
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -88,6 +104,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
                     pool,
                     args.seeds,
                     _plants(args.plants),
+                    args.apply,
                 )
         except (RuntimeError, ValueError) as e:
             print(f"liptrack experiment: {e}", file=sys.stderr)

@@ -16,6 +16,11 @@ def _gains_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--zc", type=float, default=0.87, help="CoM height z_c, m (default 0.87)")
     p.add_argument("--tp", type=float, default=0.05, help="ZMP delay T_p, s (default 0.05)")
+    p.add_argument(
+        "--tp-from",
+        metavar="STEP_RESPONSE_JSON",
+        help="use the T_p identified by `liptrack experiment step-response` (DIR/step-response.json)",
+    )
     p.add_argument("--poles", default="-13,-3,omega", help="three poles, e.g. -13,-3,omega or -3+2j,-3-2j,-10")
     p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -30,6 +35,16 @@ def _gains_run(args: argparse.Namespace) -> int:
     from controller.com_zmp.tracking import GainError, closed_loop_poles, parse_poles, tracking_gains
 
     try:
+        if args.tp_from:
+            try:
+                sr = json.loads(open(args.tp_from).read())
+            except (OSError, ValueError) as e:
+                raise GainError(f"--tp-from {args.tp_from}: {e}") from None
+            if not isinstance(sr, dict) or "identified_T_p_s" not in sr:
+                raise GainError(f"--tp-from {args.tp_from}: not a step-response.json (no identified_T_p_s)")
+            if sr["identified_T_p_s"] is None:
+                raise GainError(f"--tp-from {args.tp_from}: {sr.get('identified_from', 'nothing identified')}")
+            args.tp = float(sr["identified_T_p_s"])
         if not (math.isfinite(args.zc) and args.zc > 0):
             raise GainError(f"--zc must be a positive number of metres, got {args.zc}")
         if not (math.isfinite(args.tp) and args.tp > 0):

@@ -165,18 +165,27 @@ def step_time(ts: np.ndarray, params_version: np.ndarray, t_nominal: float) -> f
 
 
 def analyse_step_axis(
-    tele: list[wire.Telemetry], t0_tick: int, i: int, t_step: float, kp: float, kd: float, paux: float
+    tele: list[wire.Telemetry],
+    truth: list[wire.Truth],
+    t0_tick: int,
+    i: int,
+    t_step: float,
+    kp: float,
+    kd: float,
+    paux: float,
 ) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-    """Fit one axis (0 sagittal, 1 lateral) of a recorded step response:
-    telemetry of the run, the pattern's first tick, the nominal step time (s
-    after it). Returns the fit's figures and the series to plot (t s, CoM m,
-    CoM speed m/s, ZMP m, relative to before the step)."""
-    tele = [m for m in tele if m.zmp_meas is not None]
-    ts = np.array([(m.tick - t0_tick) * DT for m in tele])
-    x = np.array([m.com[i] for m in tele])
-    v = np.array([m.com_vel[i] for m in tele])
-    p = np.array([m.zmp_meas[i] for m in tele])  # type: ignore[index]
-    t_applied = step_time(ts, np.array([m.params_version for m in tele]), t_step)
+    """Fit one axis (0 sagittal, 1 lateral) of a recorded step response from the
+    emulator's truth: CoM and centre of pressure in the world (the robot stands
+    facing +x). The telemetry only says when the p_aux step took effect.
+    Returns the fit's figures and the series to plot (t s, CoM m, CoM speed
+    m/s, ZMP m, relative to before the step)."""
+    tt_ = np.array([(m.tick - t0_tick) * DT for m in tele])
+    t_applied = step_time(tt_, np.array([m.params_version for m in tele]), t_step)
+    tr = [m for m in truth if m.cop is not None]
+    ts = np.array([(m.tick - t0_tick) * DT for m in tr])
+    x = np.array([m.com[i] for m in tr])
+    v = np.array([m.com_vel[i] for m in tr])
+    p = np.array([m.cop[i] for m in tr])  # type: ignore[index]
     before = (ts > t_applied - 0.5) & (ts < t_applied)
     after = ts >= t_applied
     if before.sum() < 10 or after.sum() < 200:
@@ -185,12 +194,36 @@ def analyse_step_axis(
     tt = ts[after] - t_applied
     fit = fit_step_response(tt, x[after] - x0, p[after] - p0, kp, kd, paux)
     fit["step_applied_after_s"] = t_applied - t_step
-    fit["at_bounds"] = bool(_at_bound(fit["T_p_damped_s"], TP_BOUNDS) or _at_bound(fit["k_d_realised_s"], KD_BOUNDS))
+    fit["at_bounds"] = bool(_at_bound(fit["T_p_s"], TP_BOUNDS))
+    fit["damped_at_bounds"] = bool(
+        _at_bound(fit["T_p_damped_s"], TP_BOUNDS) or _at_bound(fit["k_d_realised_s"], KD_BOUNDS)
+    )
     return fit, {"t": tt, "x": x[after] - x0, "v": v[after], "p": p[after] - p0}
 
 
-def step_response(out: Path, seed: int = 0, progress: Progress | None = None) -> dict[str, Any]:
-    """Section IV-B, Fig. 9: stand with eq. (24), k_p = -2.67, k_d = -0.34, a 2 cm p_aux."""
+def identified_t_p(figs: dict[str, Any]) -> tuple[float | None, str]:
+    """The T_p to apply from a step response's figures, and why: the paper's
+    model of eqs. (22)-(24) with the commanded k_p, k_d, fitted on both axes off
+    the bounds. A T_p fitted with the realised k_d freed belongs to that other
+    k_d and would not describe the robot in the tracking design (eq. 25), so
+    it is never applied."""
+    axes = ("sagittal", "lateral")
+    bad = [a for a in axes if figs[a]["at_bounds"]]
+    if not bad:
+        return float(np.mean([figs[a]["T_p_s"] for a in axes])), "the paper's model with the commanded k_p, k_d"
+    return None, (
+        f"the paper's model with the commanded k_p, k_d fits only at its T_p bound ({', '.join(bad)}): the "
+        "robot's realised ZMP is not a first-order lag of p^d*, nothing to apply (see docs/equations.md)"
+    )
+
+
+def step_response(
+    out: Path, seed: int = 0, progress: Progress | None = None, apply: bool = False
+) -> dict[str, Any]:
+    """Section IV-B, Fig. 9: stand with eq. (24), k_p = -2.67, k_d = -0.34, a 2 cm
+    p_aux, judged from truth. With ``apply`` the identified T_p is written into
+    the gains (``DIR/identified-gains.toml``) and the responses of the model
+    before and after go in one plot (``DIR/step-response-apply.png``)."""
     kp, kd, paux, t_step, t_after = -2.67, -0.34, 0.02, 2.0, 4.0
     figs: dict[str, Any] = {"k_p": kp, "k_d": kd, "p_aux_m": paux}
     series = {}
@@ -208,14 +241,20 @@ def step_response(out: Path, seed: int = 0, progress: Progress | None = None) ->
             progress,
         )
         i = 0 if axis == "sagittal" else 1
-        figs[axis], series[axis] = analyse_step_axis(res.data["tele"], res.data["t0_tick"], i, t_step, kp, kd, paux)
+        figs[axis], series[axis] = analyse_step_axis(
+            res.data["tele"], res.data["truth"], res.data["t0_tick"], i, t_step, kp, kd, paux
+        )
     plot_step_response(figs, series, out / "step-response.png")
-    degenerate = [a for a in ("sagittal", "lateral") if figs[a]["at_bounds"]]
-    figs["fit_at_bounds"] = degenerate
+    figs["fit_at_bounds"] = [a for a in ("sagittal", "lateral") if figs[a]["at_bounds"]]
+    tp, source = identified_t_p(figs)
+    figs["identified_T_p_s"] = tp
+    figs["identified_from"] = source
     # a fit stuck on a bound identifies nothing: keep the paper's value then
-    tps = [figs[a]["T_p_damped_s"] for a in ("sagittal", "lateral")]
-    figs["suggested_T_p_s"] = 0.05 if degenerate else float(np.mean(tps))
+    figs["suggested_T_p_s"] = 0.05 if tp is None else tp
+    figs["source"] = "emulator truth (CoM, centre of pressure)"
     figs["plot"] = "step-response.png"
+    if apply:
+        figs["applied"] = apply_t_p(figs, series, out)
     return figs
 
 
@@ -255,6 +294,53 @@ def plot_step_response(figs: dict[str, Any], series: dict[str, dict[str, np.ndar
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def apply_t_p(figs: dict[str, Any], series: dict[str, dict[str, np.ndarray]], out: Path) -> dict[str, Any]:
+    """``step-response --apply``: write the identified T_p into the gains as a
+    TOML overlay (``liptrack ... --config DIR/identified-gains.toml``), give K
+    before and after (the configured poles, eq. 27), and plot the responses of
+    eqs. (22)-(24) with the old and the new T_p against the measured ones."""
+    from controller.com_zmp.tracking import parse_poles, tracking_gains
+    from liptrack.config import load_config
+
+    tp = figs["identified_T_p_s"]
+    if tp is None:
+        raise RuntimeError(f"step-response --apply: {figs['identified_from']}; no T_p to apply")
+    g = load_config().controller.gains
+    poles = parse_poles(list(g.poles), g.z_c)
+    K0 = tracking_gains(g.z_c, g.t_p, poles).tolist()
+    K1 = tracking_gains(g.z_c, tp, poles).tolist()
+    overlay = out / "identified-gains.toml"
+    overlay.write_text(
+        "# Written by `liptrack experiment step-response --apply`: the ZMP delay T_p of\n"
+        f"# eq. (22) identified from truth ({figs['identified_from']}).\n"
+        "# Load it with --config (an overlay on the defaults); K follows from the poles (eq. 27).\n"
+        "[controller.gains]\n"
+        f"t_p = {tp:.4f}\n"
+    )
+    plt = _plt()
+    kp, kd, paux = figs["k_p"], figs["k_d"], figs["p_aux_m"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, axis in zip(axes, ("sagittal", "lateral")):
+        s_ = series[axis]
+        tt = s_["t"]
+        before = _model_response(g.t_p, Z_C, len(tt), kp, kd, paux)
+        after = _model_response(tp, Z_C, len(tt), kp, kd, paux)
+        ax.plot(tt, s_["x"] * 100, "k", lw=2, label="CoM (truth)")
+        ax.plot(tt, s_["p"] * 100, "r", lw=1.2, alpha=0.7, label="ZMP (truth)")
+        ax.plot(tt, before[:, 0] * 100, "b--", lw=1, label=f"model CoM, T_p {g.t_p * 1000:.0f} ms (before)")
+        ax.plot(tt, after[:, 0] * 100, "g", lw=1, label=f"model CoM, T_p {tp * 1000:.0f} ms (after)")
+        ax.plot(tt, after[:, 2] * 100, "g:", lw=1, label="model ZMP (after)")
+        ax.set_title(f"{axis}: step response before / after --apply")
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("[cm]")
+    fig.suptitle(f"K before [{', '.join(f'{k:.3f}' for k in K0)}], after [{', '.join(f'{k:.3f}' for k in K1)}]")
+    fig.tight_layout()
+    fig.savefig(out / "step-response-apply.png", dpi=110)
+    plt.close(fig)
+    return {"t_p_s": tp, "overlay": str(overlay), "K_before": K0, "K_after": K1, "plot": "step-response-apply.png"}
 
 
 # -------------------------------------------------------------------- walking
@@ -594,6 +680,7 @@ def run_experiment(
     pool: TrialPool | None = None,
     seeds: int = 10,
     plants: tuple[str, ...] = ("realistic",),
+    apply: bool = False,
 ) -> dict[str, Any]:
     """Run one experiment (or ``all``); ``short`` is a quick, rough version for
     tests. push-sweep's and robustness's trials run on ``pool`` if given, else
@@ -601,7 +688,7 @@ def run_experiment(
     on each of ``plants``."""
     out.mkdir(parents=True, exist_ok=True)
     if name == "step-response":
-        figs = step_response(out, seed, progress)
+        figs = step_response(out, seed, progress, apply)
     elif name == "walk":
         figs = walk(out, seed, progress, short)
     elif name == "turn":
@@ -619,7 +706,9 @@ def run_experiment(
 
         figs = robustness(out, seed, progress, workers, short, 2 if short else seeds, plants, pool)
     elif name == "all":
-        figs = {n: run_experiment(n, out, seed, progress, workers, short, pool, seeds, plants) for n in EXPERIMENTS}
+        figs = {
+            n: run_experiment(n, out, seed, progress, workers, short, pool, seeds, plants, apply) for n in EXPERIMENTS
+        }
         (out / "summary.md").write_text(summary_markdown(figs))
     else:
         raise ValueError(f"unknown experiment {name!r}; one of {', '.join((*EXPERIMENTS, 'all'))}")

@@ -13,7 +13,7 @@ PS = ParamSet(Gains(), Thresholds(), LandingParams())
 def test_get_lists_every_parameter_as_json_values():
     p = get_params(PS)
     assert set(p) == set(SPECS)
-    assert p["poles"] == [-13.0, -3.0, -3.357955] and p["K"] is None and p["stabilizer"] is True
+    assert p["poles"] == [-13.0, -3.0, "omega"] and p["K"] is None and p["stabilizer"] is True
     d = describe()
     assert d["k_c"]["unit"] == "1/s" and d["k_c"]["min"] == 0.0
 
@@ -35,6 +35,15 @@ def test_poles_and_K():
     assert back.gains.K is None  # new poles: K follows them
 
 
+def test_omega_pole_follows_z_c():
+    """ "omega" stands for -sqrt(g / z_c): the placed poles follow z_c."""
+    new = validate_set(PS, {"poles": [-13.0, -3.0, "omega"], "z_c": 0.8})
+    assert new.gains.poles == (-13.0, -3.0, "omega")
+    cl = sorted(implied(new)["closed_loop_poles"])
+    assert cl == pytest.approx(sorted([-13.0, -3.0, -math.sqrt(9.81 / 0.8)]))
+    assert implied(new)["K"] != implied(PS)["K"]
+
+
 @pytest.mark.parametrize(
     "req, reason",
     [
@@ -47,6 +56,7 @@ def test_poles_and_K():
         ({"warp_drive": 1.0}, "unknown parameter"),
         ({"poles": [-1.0, -2.0]}, "3 numbers"),
         ({"poles": [-1.0, -2.0, 0.5]}, "out of range"),
+        ({"poles": [-1.0, -2.0, "omegaa"]}, "expected a number"),
         ({"K": [0.0, 0.0, 0.0]}, "unstable"),
         ({"law": "magic"}, "one of"),
         ({}, "empty"),
@@ -61,8 +71,6 @@ def test_bad_sets_rejected_with_reason(req, reason):
 
 
 def test_rejected_set_changes_nothing():
-    try:
+    with pytest.raises(ParamError, match="force_t"):
         validate_set(PS, {"k_c": 9.0, "force_t": 0.0})
-    except ParamError:
-        pass
     assert get_params(PS)["k_c"] == Gains().k_c

@@ -145,3 +145,71 @@ def test_rectangle_corners():
     R = rectangle(np.array([1.0, 2.0, 0.0]), math.pi / 2, (-0.1, 0.2), (-0.05, 0.05))
     assert np.allclose(R[0], [1.05, 1.9])
     assert contains(R, np.array([1.0, 2.15])) and not contains(R, np.array([1.0, 1.85]))
+
+
+def cop_of(tau, f, p):
+    """A foot's CoP (x, y) from its reaction torque about the foot point p."""
+    return np.array([p[0] - tau[1] / f[2], p[1] + tau[0] / f[2]])
+
+
+def test_printed_split_can_ask_a_foot_for_a_cop_beyond_its_sole():
+    """The issue's worked case: ZMP at (0.02, 0.01) between the feet, alpha = 0.3.
+    Eqs. (12)-(13) as printed give tau_0x' (< 0) to the right foot, whose CoP
+    would sit 7.3 cm outside its ankle, beyond its 5.5 cm edge; the ZMP is
+    still right. This is the documented behaviour of ``split="printed"``."""
+    p_r, p_l, pr, pl = feet()
+    d = distribute(np.array([0.02, 0.01]), p_r, p_l, pr, pl, M)
+    assert d.alpha == pytest.approx(0.3) and d.tau_r[0] == pytest.approx(-9.28, abs=0.01)
+    assert cop_of(d.tau_r, d.f_r, p_r)[1] - p_r[1] == pytest.approx(-0.073, abs=5e-4)
+    assert not contains(pr, cop_of(d.tau_r, d.f_r, p_r))
+    assert np.allclose(moment_about_zmp(d, p_r, p_l, [0.02, 0.01])[:2], 0, atol=1e-9)
+
+
+@settings(max_examples=400, deadline=None, derandomize=True)
+@given(
+    zx=st.floats(-0.09, 0.13),
+    zy=st.floats(-0.135, 0.135),
+    yaw_r=st.floats(-0.3, 0.3),
+    yaw_l=st.floats(-0.3, 0.3),
+    dx=st.floats(-0.15, 0.15),
+    width=st.floats(0.14, 0.24),
+    share=st.floats(0.05, 0.95),
+)
+def test_cop_split_keeps_each_cop_in_its_sole_and_the_zmp_at_target(zx, zy, yaw_r, yaw_l, dx, width, share):
+    """``split="cop"`` over random double-support states (p^d* in the support
+    hull, the feet loaded by any share): every foot's commanded CoP lies inside
+    its own sole, and unless a target had to be pulled back into its sole the
+    two wrenches put the total ZMP exactly at p^d*. With the forces of eq. (7)
+    that is the rule, not the exception."""
+    from liptrack.maths.geometry import convex_hull_pts
+
+    p_r, p_l, pr, pl = feet(yaw_r, yaw_l, dx, width)
+    hull = np.array(convex_hull_pts([*map(tuple, pr), *map(tuple, pl)]))
+    z = np.array([zx, zy])
+    assume(contains(hull, z))
+    for fz in ((share * W, (1 - share) * W), None):
+        d = distribute(z, p_r, p_l, pr, pl, M, fz_meas=fz, split="cop")
+        f = fz or (d.f_r[2], d.f_l[2])
+        cops = []
+        for tau, fi, p, poly in ((d.tau_r, f[0], p_r, pr), (d.tau_l, f[1], p_l, pl)):
+            if fi < 1e-9:  # an unloaded foot has no CoP (and no torque)
+                assert np.allclose(tau, 0.0)
+                cops.append(np.zeros(2))
+                continue
+            cops.append(cop_of(tau, [0, 0, fi], p))
+            assert contains(poly, cops[-1], margin=1e-9)
+        if not d.clipped:
+            assert np.allclose((f[0] * cops[0] + f[1] * cops[1]) / (f[0] + f[1]), z, atol=1e-9)
+
+
+def test_cop_split_reaches_the_target_with_the_eq7_forces():
+    """On a grid of ZMPs over the support hull, with the forces of eqs. (4)-(7),
+    the cop split is exact (no clipping) for most of it (at least 80 %)."""
+    from liptrack.maths.geometry import convex_hull_pts
+
+    p_r, p_l, pr, pl = feet()
+    hull = np.array(convex_hull_pts([*map(tuple, pr), *map(tuple, pl)]))
+    pts = [np.array([x, y]) for x in np.linspace(-0.09, 0.13, 12) for y in np.linspace(-0.135, 0.135, 15)]
+    pts = [z for z in pts if contains(hull, z)]
+    exact = sum(not distribute(z, p_r, p_l, pr, pl, M, split="cop").clipped for z in pts)
+    assert exact >= 0.8 * len(pts), (exact, len(pts))

@@ -64,6 +64,30 @@ def test_param_form_changes_apply_reject_undo():
     assert "K = [1.000, 2.000, 3.000]" in poles_text(f.implied)
 
 
+def test_param_form_shows_the_k_in_force_and_omega_poles():
+    """K following the poles shows the K in force, marked, not zeros; an "omega"
+    pole shows as -sqrt(g/z_c) and stays "omega" unless edited."""
+    import math
+
+    f = ParamForm()
+    f.load(
+        {
+            "params": {"poles": [-13.0, -3.0, "omega"], "K": None, "z_c": 0.87},
+            "K": [-1.55, -0.46, -0.03],
+            "closed_loop_poles": [-13.0, -3.36, -3.0],
+        }
+    )
+    assert f.shown("K") == [-1.55, -0.46, -0.03] and "follows the poles" in f.label_note("K")
+    w = -math.sqrt(9.81 / 0.87)
+    assert f.shown("poles") == [-13.0, -3.0, w] and "omega" in f.label_note("poles")
+    # untouched controls send nothing
+    assert f.changes({"K": [-1.55, -0.46, -0.03], "poles": [-13.0, -3.0, w]}) == {}
+    # editing the first pole keeps the omega one symbolic; editing K fixes K
+    assert f.changes({"poles": [-10.0, -3.0, w]}) == {"poles": [-10.0, -3.0, "omega"]}
+    assert f.changes({"K": [-2.0, -0.46, -0.03]}) == {"K": [-2.0, -0.46, -0.03]}
+    assert f.changes({"poles": [-13.0, -3.0, -4.0]}) == {"poles": [-13.0, -3.0, -4.0]}
+
+
 # ---------------------------------------------------------------- end to end
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 

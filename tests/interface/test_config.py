@@ -18,6 +18,8 @@ def test_config_file_is_the_defaults():
         ("[sim]\nterrain = 'lava'\n", "terrain"),
         ("[sim]\ndt = -1.0\n", "dt"),
         ("[controller.gains]\npoles = [-1.0, 2.0, -3.0]\n", "poles"),
+        ("[controller.gains]\npoles = [-13.0, -3.0, 'omeg']\n", "poles"),
+        ("[controller.gains]\nforce_method = 'stilts'\n", "force_method"),
         ("[controller.gains]\nk_c = nan\n", "controller.gains.k_c"),
         ("[network]\nendpoint = 'localhost'\n", "endpoint"),
         ("[dashboard]\nport = 0\n", "port"),
