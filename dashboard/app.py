@@ -22,7 +22,7 @@ import viser
 import zenoh
 
 from dashboard.robot_mesh import robot_meshes, terrain_mesh
-from dashboard.state import PLOTS, Live, ParamForm, Timeline, poles_text, status_markdown
+from dashboard.state import PLOTS, Live, ParamForm, Timeline, identified_t_p_of, poles_text, status_markdown
 from liptrack import wire
 from liptrack.config import Config
 from liptrack.maths.rotations import matrix_to_quat
@@ -184,6 +184,9 @@ class Dashboard:
             self.gui_undo = g.add_button("Undo")
             self.gui_param_msg = g.add_markdown("")
             self.gui_poles = g.add_markdown("")
+            with g.add_folder("Identified T_p (experiment step-response)"):
+                self.gui_sr_path = g.add_text("step-response.json", initial_value="results/step-response.json")
+                self.gui_sr_apply = g.add_button("Apply identified T_p")
         with tabs.add_tab("Replay"):
             files = self._session_files()
             self.gui_file = g.add_dropdown("Session", files or ("(none)",), initial_value=(files or ("(none)",))[0])
@@ -261,6 +264,11 @@ class Dashboard:
         def _(_e: Any) -> None:
             if self._check_token():
                 self.apply_params()
+
+        @self.gui_sr_apply.on_click
+        def _(_e: Any) -> None:
+            if self._check_token():
+                self.apply_identified_t_p(str(self.gui_sr_path.value))
 
         @self.gui_undo.on_click
         def _(_e: Any) -> None:
@@ -404,6 +412,16 @@ class Dashboard:
             self._show_params()
             return False
         return self._send_params(sent)
+
+    def apply_identified_t_p(self, path: str) -> bool:
+        """Set t_p to the T_p a step-response experiment identified (its JSON,
+        on the dashboard's host); K follows unless it is set directly."""
+        tp, why = identified_t_p_of(path)
+        if tp is None:
+            self.form.message = f"not applied: {why}"
+            self._show_params()
+            return False
+        return self._send_params({"t_p": tp})
 
     def _send_params(self, sent: dict[str, Any], record_undo: bool = True) -> bool:
         rep = self._params_query(sent)

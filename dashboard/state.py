@@ -12,6 +12,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -243,6 +244,22 @@ class ParamForm:
 
     def undo_set(self) -> dict[str, Any] | None:
         return self.undo_stack.pop() if self.undo_stack else None
+
+
+def identified_t_p_of(path: str) -> tuple[float | None, str]:
+    """The T_p in a ``step-response.json`` (``liptrack experiment step-response``),
+    or None and why not."""
+    import json
+
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        return None, f"cannot read {path}: {e}"
+    if not isinstance(d, dict) or "identified_T_p_s" not in d:
+        return None, f"{path} is not a step-response.json"
+    if d["identified_T_p_s"] is None:
+        return None, str(d.get("identified_from") or "nothing identified")
+    return float(d["identified_T_p_s"]), str(d.get("identified_from", ""))
 
 
 def poles_text(implied: dict[str, Any]) -> str:

@@ -142,6 +142,39 @@ def fit_step_response(
     }
 
 
+def fit_zmp_lag(pd: np.ndarray, p: np.ndarray, dt: float = DT) -> dict[str, float]:
+    """Eq. (22) identified alone: the lag from the commanded ZMP p^d* to the
+    realised one, whatever moves p^d* (here the closed loop of eq. 24). Fits
+    p = p^d* / (1 + s T_p), delayed by a whole number of ticks, to the two
+    series (relative to their first values, m). Returns T_p (s), the delay (s)
+    and the fit's rms (m)."""
+    from scipy.optimize import least_squares
+
+    pd = np.asarray(pd, dtype=float) - pd[0]
+    p = np.asarray(p, dtype=float) - p[0]
+    ok = np.isfinite(p)
+
+    def sim(tp: float, delay: int) -> np.ndarray:
+        a = math.exp(-dt / tp)
+        u = np.concatenate([np.zeros(delay), pd[: len(pd) - delay]]) if delay else pd
+        y = np.empty_like(u)
+        acc = 0.0
+        for k, uk in enumerate(u):
+            acc = a * acc + (1.0 - a) * uk
+            y[k] = acc
+        return y
+
+    best: tuple[float, float, int] | None = None
+    for delay in range(0, 5):
+        r = least_squares(lambda v, d=delay: (sim(v[0], d) - p)[ok], x0=[0.05], bounds=([0.002], [0.6]))
+        if best is None or r.cost < best[0]:
+            best = (float(r.cost), float(r.x[0]), delay)
+    assert best is not None
+    _, tp, delay = best
+    res = (sim(tp, delay) - p)[ok]
+    return {"T_p_s": tp, "delay_s": delay * dt, "fit_rms_m": float(np.sqrt(np.mean(res**2)))}
+
+
 def _at_bound(v: float, bounds: tuple[float, float]) -> bool:
     span = bounds[1] - bounds[0]
     return not bounds[0] + 1e-3 * span < v < bounds[1] - 1e-3 * span

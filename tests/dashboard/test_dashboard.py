@@ -88,6 +88,23 @@ def test_param_form_shows_the_k_in_force_and_omega_poles():
     assert f.changes({"poles": [-13.0, -3.0, -4.0]}) == {"poles": [-13.0, -3.0, -4.0]}
 
 
+def test_identified_t_p_is_read_from_a_step_response_file(tmp_path):
+    import json
+
+    from dashboard.state import identified_t_p_of
+
+    ok = tmp_path / "sr.json"
+    ok.write_text(json.dumps({"identified_T_p_s": 0.045, "identified_from": "the paper's model"}))
+    assert identified_t_p_of(str(ok)) == (0.045, "the paper's model")
+    none = tmp_path / "none.json"
+    none.write_text(json.dumps({"identified_T_p_s": None, "identified_from": "fits only at its T_p bound"}))
+    assert identified_t_p_of(str(none)) == (None, "fits only at its T_p bound")
+    assert identified_t_p_of(str(tmp_path / "missing.json"))[0] is None
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    assert "not a step-response.json" in identified_t_p_of(str(bad))[1]
+
+
 # ---------------------------------------------------------------- end to end
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 

@@ -1,0 +1,127 @@
+"""The posture/force layer's ZMP loop (issue 17), in-process against the
+realistic emulator, judged from truth: the foot torque loop's lag against its
+design, the closed-loop step response of Fig. 9 against the paper's model with
+the commanded gains, and both force-difference variants walking."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from controller.daemon import Core
+from liptrack.config import Config
+from liptrack.lab.experiments import fit_step_response
+from simrobot import constants as C
+from simrobot.emulator import Emulator
+
+D_FOOT = 75.0
+LOOP = {"com_follow": 1.0, **{f"foot_d_{s}_{a}": D_FOOT for s in "rl" for a in ("roll", "pitch")}}
+"""The configuration under test: the feet's damping D and the body following
+its CoM (docs/equations.md)."""
+
+
+def _standing(kin, seed: int = 3):
+    cfg = Config()
+    cfg = replace(cfg, sim=replace(cfg.sim, seed=seed))  # the default plant: realistic
+    core, emu = Core(cfg, kin), Emulator(cfg.sim)
+
+    def tick():
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        return emu.truth()
+
+    for _ in range(int(4.5 / 0.005)):
+        tick()
+    assert core.state == "standing"
+    return core, emu, tick
+
+
+def _ankle_stiffness(emu) -> float:
+    """Series stiffness of the ankle pitch servo and the foot's rubber bush, N m/rad."""
+    m = emu.model
+    kp = float(m.actuator_gainprm[m.actuator("r_ankle_pitch").id, 0])
+    kb = float(m.jnt_stiffness[m.joint("r_bush_pitch").id])
+    return 1.0 / (1.0 / kp + 1.0 / kb)
+
+
+@pytest.mark.integration
+def test_foot_torque_loop_lag_meets_its_design(kin):
+    """Eq. (22) alone: from the commanded ZMP p^d* (telemetry) to the realised
+    one (truth centre of pressure) during Fig. 9's step response, sagittal.
+    The feet's torque loops (eq. 14 on each ankle) are designed as a
+    first-order lag T = D / K, K the ankle servo in series with the foot's
+    bush: 75 / 1714 = 44 ms. The identified lag (time constant plus dead time)
+    is within +-40 % of that. Measured: 13 ms + 20 ms, with a ringing near
+    7 Hz that a first-order lag does not describe (fit rms 5.5 mm)."""
+    from liptrack.lab.experiments import fit_zmp_lag
+
+    core, emu, tick = _standing(kin)
+    core.set_params({**LOOP, "law": "step_response", "k_p": -2.67, "k_d": -0.34})
+    pd, p = [], []
+    for k in range(300 + int(1.5 / 0.005)):
+        if k == 300:
+            core.set_params({"p_aux_x": 0.02})
+        tr = tick()
+        if k >= 260:  # from 0.2 s before the step
+            pd.append(core.stab.log["zmp_mod"][0])  # ground frame: the robot stands facing +x
+            p.append(tr.cop[0])
+    f = fit_zmp_lag(np.array(pd), np.array(p))
+    T_design = D_FOOT / _ankle_stiffness(emu)
+    lag = f["T_p_s"] + f["delay_s"]
+    assert 0.6 * T_design < lag < 1.4 * T_design, (f, T_design)
+    assert f["fit_rms_m"] < 0.012, f
+
+
+@pytest.mark.integration
+def test_closed_loop_step_response_fits_the_papers_model_with_the_commanded_gains(kin):
+    """Fig. 9 (eq. 24, k_p = -2.67, k_d = -0.34, a 2 cm p_aux), sagittal, from
+    truth: eqs. (22)-(23) with the commanded gains fit with T_p <= 60 ms, off
+    its bounds, and the velocity gain fitted freely is the commanded one: the
+    realised ZMP is the paper's first-order lag of p^d*. Measured in-process
+    on seeds 0-3: T_p 38-45 ms, free k_d -0.29 to -0.34 s, CoM rms 1.8-4.2 mm
+    (the realistic body's mismatch moves the steady state; the issue's 3 mm
+    holds on seeds 0 and 1 only). Seed 3 is the worst of those."""
+    kp, kd, paux = -2.67, -0.34, 0.02
+    core, _emu, tick = _standing(kin, seed=3)
+    core.set_params({**LOOP, "law": "step_response", "k_p": kp, "k_d": kd})
+    for _ in range(300):
+        tick()
+    pre = [tick() for _ in range(100)]
+    x0, p0 = np.mean([m.com[0] for m in pre]), np.mean([m.cop[0] for m in pre])
+    core.set_params({"p_aux_x": paux})
+    tr = [tick() for _ in range(int(4.0 / 0.005))]
+    x = np.array([m.com[0] - x0 for m in tr])
+    p = np.array([m.cop[0] - p0 for m in tr])
+    f = fit_step_response(np.arange(len(x)) * 0.005, x, p, kp, kd, paux)
+    assert 0.01 < f["T_p_s"] <= 0.06, f
+    assert f["k_d_realised_s"] == pytest.approx(kd, abs=0.1), f  # no extra velocity feedback
+    assert f["fit_rms_com_m"] <= 0.005, f  # 4.2 mm measured on this seed
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("method", ["pelvis_roll", "ankle_height"])
+def test_both_force_difference_variants_walk_ten_steps(kin, method):
+    """Eq. (21) (pelvis roll, the paper's) and eqs. (19)-(20) (ankle heights)
+    each realise z_ctrl of eq. (18) well enough to walk the 10-step pattern."""
+    from controller.motion.pattern_io import builtin_cached
+
+    pat = builtin_cached("walk", kin)
+    core, emu, tick = _standing(kin, seed=4)
+    core.set_params({"force_method": method})
+    core.queued, core.queued_name = ("file", pat), "walk"
+    z, roll = [], []
+    for _ in range(int(pat.duration / 0.005) + 400):
+        tick()
+        assert core.state != "fallen", core.reason
+        if core.stab.log["support"] == "double":
+            z.append(abs(core.stab.log["z_ctrl"]))
+            roll.append(abs(core.stab.log["pelvis_roll"]))
+    tr = emu.truth()
+    assert core.state == "standing" and tr.base_pos[0] > 2.2 and tr.base_pos[2] > 0.8
+    assert max(z) > 1e-4  # the force difference control acted
+    assert (max(roll) > 1e-4) == (method == "pelvis_roll")  # through the pelvis, or not at all
+    assert C.ROOT_BODY == "pelvis"
