@@ -48,11 +48,40 @@ services:
     ports:
       - "127.0.0.1:8080:8080"
 
-  # batch trials for `liptrack experiment push-sweep --remote` (issue 9):
-  # `docker compose --profile batch up --scale worker=4`
-  worker:
+  # batch trials (push-sweep, robustness, tune) on a Ray cluster:
+  #   docker compose --profile batch up --scale ray-worker=4
+  #   docker compose run --rm lab experiment push-sweep --out /sessions/ps --ray-address ray-head:6379
+  ray-head:
     <<: *liptrack
-    command: ["worker", "--slots", "1"]
+    entrypoint: ["ray"]
+    command: ["start", "--head", "--port", "6379", "--num-cpus", "1", "--block"]
+    environment:
+      RAY_USAGE_STATS_ENABLED: "0"
+    depends_on: []
+    profiles: ["batch"]
+
+  ray-worker:
+    <<: *liptrack
+    entrypoint: ["ray"]
+    command: ["start", "--address", "ray-head:6379", "--num-cpus", "1", "--block"]
+    environment:
+      RAY_USAGE_STATS_ENABLED: "0"
+    depends_on:
+      - ray-head
+    profiles: ["batch"]
+
+  lab:
+    <<: *liptrack
+    command: ["--help"]
+    environment:
+      RAY_ADDRESS: ray-head:6379
+      RAY_USAGE_STATS_ENABLED: "0"
+    depends_on:
+      - ray-head
+    restart: "no"
+    working_dir: /sessions
+    volumes:
+      - sessions:/sessions
     profiles: ["batch"]
 
 volumes:

@@ -16,7 +16,7 @@ of them:
 
 The tools, which drive the services and may import them:
 
-* :mod:`liptrack.lab`: run, experiments, bench, soak, trial pool, workers, up;
+* :mod:`liptrack.lab`: run, experiments, tune, bench, soak, batch trials on Ray, up;
 * :mod:`liptrack.session`: recorder, replay, export, recover, 3D scenes;
 * :mod:`liptrack.cli`: the ``liptrack`` command, a thin dispatcher.
 

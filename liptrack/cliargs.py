@@ -28,7 +28,7 @@ AddParser = Callable[[argparse._SubParsersAction], None]
 """A command family: adds its subcommand(s), each with ``set_defaults(func=...)``."""
 
 PARENT_ENV = "LIPTRACK_PARENT_PID"
-"""Set by a supervisor (``liptrack run``, a worker's trial) for the services it
+"""Set by a supervisor (``liptrack run``, a batch trial on Ray) for the services it
 starts: they stop when that process dies, even by SIGKILL (Linux)."""
 
 VALUE_OPTIONS = {"--poles", "--push", "--terrain", "--k"}

@@ -130,9 +130,7 @@ class Spec:
 
 
 SPECS: dict[str, Spec] = {
-    "poles": Spec(
-        "poles", -200.0, -0.05, "1/s", 'closed-loop poles of eq. (27); "omega" = -omega_c, following z_c'
-    ),
+    "poles": Spec("poles", -200.0, -0.05, "1/s", 'closed-loop poles of eq. (27); "omega" = -omega_c, following z_c'),
     "K": Spec("vec3", -100.0, 100.0, "m/m, m/(m/s), m/m", "state feedback of eq. (26); null = from the poles"),
     "t_p": Spec("float", 0.005, 0.5, "s", "ZMP delay T_p, eq. (22)"),
     "z_c": Spec("float", 0.5, 1.2, "m", "CoM height z_c, eq. (23)"),

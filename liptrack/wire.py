@@ -27,7 +27,8 @@ from msgspec import Meta, Struct
 
 SCHEMA_VERSION = 2
 """Bumped on any incompatible change of a message below (2: the emulator reports
-its plant, MuJoCo warnings and divergences in Truth and SimStatus; PatternInfo)."""
+its plant, MuJoCo warnings and divergences in Truth and SimStatus; PatternInfo;
+the batch-trial worker messages are gone: batches run on Ray)."""
 
 JOINT_NAMES: tuple[str, ...] = (
     "r_hip_yaw",
@@ -85,11 +86,6 @@ Tick = Annotated[int, Meta(ge=0)]
 PREFIX = "liptrack"
 
 
-WORKERS_NS = f"{PREFIX}/_workers"
-"""Batch-trial workers (``liptrack worker``) live here, beside the robots: robot
-names may not start with ``_``."""
-
-
 class Keys:
     """Key expressions of one robot, under ``liptrack/<robot>``."""
 
@@ -119,25 +115,6 @@ class Keys:
         self.alive_recorder = f"{ns}/alive/recorder"
         self.alive_dashboard = f"{ns}/alive/dashboard"
         self.alive_all = f"{ns}/alive/*"
-
-
-class WorkerKeys:
-    """Key expressions of one batch-trial worker, under ``liptrack/_workers``."""
-
-    alive_all = f"{WORKERS_NS}/alive/*"
-    info_all = f"{WORKERS_NS}/*/info"
-
-    def __init__(self, name: str) -> None:
-        if not name or any(c in name for c in "/*$?#"):
-            raise ValueError(f"worker name {name!r} must be a non-empty key chunk")
-        self.name = name
-        self.trial = f"{WORKERS_NS}/{name}/trial"
-        self.info = f"{WORKERS_NS}/{name}/info"
-        self.alive = f"{WORKERS_NS}/alive/{name}"
-
-    @staticmethod
-    def name_of_alive(key: str) -> str:
-        return key.rsplit("/", 1)[-1]
 
 
 # --------------------------------------------------------------------------
@@ -481,87 +458,6 @@ class CtrlControlReply(Struct, kw_only=True):
     v: int = SCHEMA_VERSION
 
 
-# --------------------------------------------------------------------------
-# Batch trials on workers (``liptrack worker``, push-sweep across hosts)
-# --------------------------------------------------------------------------
-class Push(Struct, kw_only=True, forbid_unknown_fields=True):
-    v: int = SCHEMA_VERSION
-    at_s: Annotated[float, Meta(ge=0.0)]
-    """Robot time from the pattern's start, s."""
-    force: Vec3
-    """World frame, N."""
-    duration_s: Annotated[float, Meta(gt=0.0, le=5.0)]
-
-
-class TrialRequest(Struct, kw_only=True, forbid_unknown_fields=True):
-    """One headless lockstep run for a worker (``<workers>/<name>/trial``).
-    The worker starts its own emulator+controller pair in a fresh namespace on
-    its own host and answers with a :class:`TrialReply` when the run ends."""
-
-    v: int = SCHEMA_VERSION
-    id: str
-    scenario: Literal["stand", "walk", "turn", "pavement"]
-    stabilizer: bool = True
-    terrain: str = "flat"
-    seed: int = 0
-    duration_s: Annotated[float, Meta(gt=0.0, le=3600.0)] | None = None
-    overrides: dict[str, float] = {}
-    pushes: list[Push] = []
-    gains: dict[str, Any] = {}
-    plant: Literal["realistic", "ideal"] | None = None
-    """None: the worker's configured plant."""
-
-
-class TrialResult(Struct, kw_only=True):
-    """The figures of a run, as ``liptrack run --json`` gives them (truth-based
-    but for the ``est_`` ones)."""
-
-    v: int = SCHEMA_VERSION
-    plant: str = "unknown"
-    fell: bool
-    fall_time_s: float | None = None
-    steps_completed: int = 0
-    distance_m: float = 0.0
-    yaw_deg: float = 0.0
-    com_rms_m: float | None = None
-    zmp_rms_m: float | None = None
-    zmp_mod_rms_m: float | None = None
-    foot_err_max_m: float | None = None
-    com_max_m: float | None = None
-    start_offset_m: float | None = None
-    est_com_rms_m: float | None = None
-    est_zmp_rms_m: float | None = None
-    physics_errors: int = 0
-    ticks: int = 0
-    late_ticks: int = 0
-    wall_s: float = 0.0
-    realtime_factor: float = 0.0
-
-
-class TrialReply(Struct, kw_only=True):
-    v: int = SCHEMA_VERSION
-    id: str
-    ok: bool
-    error: str | None = None
-    worker: str = ""
-    host: str = ""
-    result: TrialResult | None = None
-    retry: bool = False
-    """The worker gave the trial up (it is stopping): run it elsewhere."""
-
-
-class WorkerInfo(Struct, kw_only=True):
-    """A worker's answer on ``<workers>/<name>/info``."""
-
-    v: int = SCHEMA_VERSION
-    name: str
-    host: str
-    slots: int
-    busy: int = 0
-    trials_done: int = 0
-    version: str = ""
-
-
 MESSAGE_TYPES: tuple[type[Struct], ...] = (
     Sensors,
     Command,
@@ -576,11 +472,6 @@ MESSAGE_TYPES: tuple[type[Struct], ...] = (
     CtrlStatus,
     CtrlControlRequest,
     CtrlControlReply,
-    Push,
-    TrialRequest,
-    TrialResult,
-    TrialReply,
-    WorkerInfo,
 )
 """Every message type; the round-trip test walks this."""
 

@@ -118,18 +118,6 @@ def sample(t: type) -> msgspec.Struct:
         return wire.CtrlControlRequest(op="start", pattern="walk", overrides={"steps": 4})
     if t is wire.CtrlControlReply:
         return wire.CtrlControlReply(ok=False, error="no", status=sample(wire.CtrlStatus))
-    if t is wire.Push:
-        return wire.Push(at_s=2.5, force=[0.0, 40.0, 0.0], duration_s=0.1)
-    if t is wire.TrialRequest:
-        return wire.TrialRequest(
-            id="t1", scenario="walk", overrides={"steps": 4.0}, pushes=[sample(wire.Push)], gains={"k_c": 4.0}
-        )
-    if t is wire.TrialResult:
-        return wire.TrialResult(fell=False, steps_completed=4, distance_m=0.9, zmp_rms_m=None)
-    if t is wire.TrialReply:
-        return wire.TrialReply(id="t1", ok=True, worker="w1", host="b", result=sample(wire.TrialResult))
-    if t is wire.WorkerInfo:
-        return wire.WorkerInfo(name="w1", host="b", slots=2, busy=1)
     if t is wire.Landing:
         return wire.Landing(side="left", pos=z2, yaw=0.1, k=200)
     if t is wire.PatternInfo:

@@ -14,7 +14,7 @@ import sys
 import controller.cli
 import dashboard.cli
 import simrobot.cli
-from liptrack.cli import lab, motion, run, session
+from liptrack.cli import lab, motion, run, session, tune
 from liptrack.cliargs import AddParser, build_parser, run_command
 
 COMMANDS: list[AddParser] = [
@@ -24,7 +24,7 @@ COMMANDS: list[AddParser] = [
     *run.COMMANDS[1:2],  # run
     *lab.COMMANDS[:3],  # experiment, bench, soak
     run.COMMANDS[2],  # router
-    lab.COMMANDS[3],  # worker
+    tune.add_parser,
     *session.COMMANDS,
     dashboard.cli.add_parser,
     *motion.COMMANDS,

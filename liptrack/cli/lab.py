@@ -1,4 +1,4 @@
-"""``liptrack experiment``, ``bench``, ``soak`` and ``worker``: studies and measurements."""
+"""``liptrack experiment``, ``tune``, ``bench`` and ``soak``: studies and measurements."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from liptrack.cliargs import add_common, add_network, config_from_args, network_from_args, stop_on_signals
 from liptrack.config import load_config
 
 
@@ -23,13 +22,7 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=1,
-        metavar="N",
-        help="push-sweep, robustness: trials in parallel on this machine (0: none)",
-    )
+    add_batch(p)
     p.add_argument("--seeds", type=int, default=10, metavar="N", help="robustness: seeds SEED .. SEED+N-1 (default 10)")
     p.add_argument(
         "--plants",
@@ -44,15 +37,6 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         help="step-response: write the identified T_p into DIR/identified-gains.toml (load with --config) "
         "and plot the model before and after",
     )
-    g = p.add_argument_group(
-        "push-sweep on other hosts",
-        "Trials also run on every `liptrack worker` found on the Zenoh network, e.g. through a router: "
-        "liptrack experiment push-sweep --remote --connect tcp/ROUTER:7447 --workers 0",
-    )
-    g.add_argument("--remote", action="store_true", help="use the workers on the Zenoh network too")
-    add_network(g, "reach the workers through")
-    g.add_argument("--min-workers", type=int, default=1, metavar="N", help="wait for N workers before starting")
-    g.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for them, s")
     p.add_argument(
         "--config",
         metavar="FILE",
@@ -99,7 +83,7 @@ def _experiment_run(args: argparse.Namespace) -> int:
                     Path(args.out),
                     args.seed,
                     progress,
-                    args.workers,
+                    pool.slots if pool is not None else 1,
                     args.short,
                     pool,
                     args.seeds,
@@ -125,34 +109,34 @@ def _plants(text: str) -> tuple[str, ...]:
     return out
 
 
+def add_batch(p: argparse.ArgumentParser) -> None:
+    """--workers and --ray-address: where batch trials run (Ray tasks)."""
+    g = p.add_argument_group(
+        "batch trials (Ray)",
+        "push-sweep, robustness and tune run their trials as Ray tasks: on this machine by default, "
+        "or on a Ray cluster (--ray-address or $RAY_ADDRESS; start one with `ray start --head`).",
+    )
+    g.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="trials at once on this machine (default: the cores); on a cluster, its CPUs",
+    )
+    g.add_argument("--ray-address", metavar="ADDR", help="a Ray cluster, e.g. ray://HEAD:10001 or HEAD:6379")
+
+
 @contextlib.contextmanager
 def _trial_pool(args: argparse.Namespace) -> Iterator[Any]:
-    """push-sweep's slots: ``--workers`` local pairs, plus the network's workers with ``--remote``."""
-    if args.workers < 0:
-        raise ValueError("--workers must be >= 0")
-    if not args.remote:
-        if args.workers == 0:
-            raise ValueError("--workers 0 needs --remote (someone has to run the trials)")
+    """A Ray pool for the experiments that run batches, else None."""
+    if args.workers is not None and args.workers < 1:
+        raise ValueError("--workers must be >= 1")
+    if args.name not in ("push-sweep", "robustness", "all"):
         yield None
         return
-    from liptrack.lab.trials import TrialPool
-    from liptrack.net import open_session
+    from liptrack.lab.batch import RayPool
 
-    net = network_from_args(load_config(args.config), args)
-    with open_session(net, listen=False) as session:
-        pool = TrialPool(local=args.workers, session=session)
-        try:
-            n = pool.wait_for_workers(args.min_workers, args.wait)
-            if n < args.min_workers:
-                raise RuntimeError(
-                    f"found {n} worker(s) on the network within {args.wait:.0f} s, wanted {args.min_workers}: "
-                    "start `liptrack worker --connect tcp/ROUTER:7447` on the other hosts"
-                )
-            for w in pool.workers.values():
-                print(f"worker {w.name} on {w.host}: {w.slots} slot(s)", file=sys.stderr)
-            yield pool
-        finally:
-            pool.close()
+    with RayPool(workers=args.workers, address=args.ray_address) as pool:
+        yield pool
 
 
 def _print_figures(name: str, figs: dict) -> None:
@@ -244,30 +228,4 @@ def _soak_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _worker_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "worker",
-        help="run batch trials (push-sweep) for other machines",
-        description="Join a Zenoh network (normally a router: --connect tcp/ROUTER:7447) and run the "
-        "trials that `liptrack experiment push-sweep --remote` sends, each as an emulator+controller "
-        "pair on this host. Listens on nothing.",
-    )
-    add_common(p)
-    p.add_argument(
-        "--slots", type=int, default=1, metavar="N", help="trials at once (default 1; about one per 2 cores)"
-    )
-    p.add_argument("--name", help="worker name (default HOSTNAME-PID)")
-    p.set_defaults(func=_worker_run)
-
-
-def _worker_run(args: argparse.Namespace) -> int:
-    from liptrack.lab.worker import main
-
-    if args.slots < 1:
-        print("liptrack worker: --slots must be >= 1", file=sys.stderr)
-        return 2
-    cfg = config_from_args(args)
-    return main(cfg, args.name, args.slots, stop_on_signals())
-
-
-COMMANDS = [_experiment_parser, _bench_parser, _soak_parser, _worker_parser]
+COMMANDS = [_experiment_parser, _bench_parser, _soak_parser]

@@ -22,8 +22,8 @@ import numpy as np
 from controller.com_zmp.lipm import discretize, omega, simulate
 from controller.com_zmp.tracking import step_response_matrices
 from liptrack import wire
+from liptrack.lab.batch import Pool, RayPool
 from liptrack.lab.run import RunOptions, RunResult, run_scenario
-from liptrack.lab.trials import TrialPool
 
 EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep", "robustness")
 DT = 0.005
@@ -250,9 +250,7 @@ def identified_t_p(figs: dict[str, Any]) -> tuple[float | None, str]:
     )
 
 
-def step_response(
-    out: Path, seed: int = 0, progress: Progress | None = None, apply: bool = False
-) -> dict[str, Any]:
+def step_response(out: Path, seed: int = 0, progress: Progress | None = None, apply: bool = False) -> dict[str, Any]:
     """Section IV-B, Fig. 9: stand with eq. (24), k_p = -2.67, k_d = -0.34, a 2 cm
     p_aux, judged from truth. With ``apply`` the identified T_p is written into
     the gains (``DIR/identified-gains.toml``) and the responses of the model
@@ -561,7 +559,7 @@ def ankle_limit(direction: str) -> float:
 _interrupted = threading.Event()
 
 
-def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, pool: TrialPool) -> bool:
+def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, pool: Pool) -> bool:
     if _interrupted.is_set():
         raise RuntimeError("interrupted")
     dx, dy = PUSH_DIRS[direction]
@@ -595,13 +593,14 @@ def bisect_impulse(
     walking: bool,
     stabilizer: bool,
     seed: int,
-    pool: TrialPool | None = None,
+    pool: Pool | None = None,
     hi: float = 40.0,
     tol: float = 1.0,
 ) -> dict[str, Any]:
     """Largest survivable impulse by bisection on [0, hi] (N s). The trials run
-    on ``pool`` (default: one local pair)."""
-    pool = pool or TrialPool(local=1)
+    on ``pool`` (default: a local Ray instance with one worker)."""
+    own = pool is None
+    pool = pool or RayPool(workers=1)
     lo = 0.0
     trials = []
     if not _survives(0.0, direction, walking, stabilizer, seed, pool):
@@ -615,6 +614,8 @@ def bisect_impulse(
         ok = _survives(mid, direction, walking, stabilizer, seed, pool)
         trials.append((mid, ok))
         lo, hi = (mid, hi) if ok else (lo, mid)
+    if own:
+        pool.close()  # type: ignore[attr-defined]
     return {"max_impulse_ns": lo, "trials": trials}
 
 
@@ -626,16 +627,17 @@ def push_sweep(
     directions: tuple[str, ...] = ("forward", "backward", "sideways"),
     tol: float = 1.0,
     hi: float = 40.0,
-    pool: TrialPool | None = None,
+    pool: Pool | None = None,
 ) -> dict[str, Any]:
     """Largest survivable push per condition, direction and stabilizer on/off.
-    The bisections run side by side; ``pool`` decides where each trial runs
-    (default: ``workers`` local pairs; see :class:`~liptrack.lab.trials.TrialPool`
-    for workers on other hosts)."""
+    The bisections run side by side; their trials are Ray tasks on ``pool``
+    (default: a local Ray instance with ``workers`` trials at once; see
+    :class:`~liptrack.lab.batch.RayPool` for a cluster)."""
     jobs = [(d, w, s) for w in (False, True) for d in directions for s in (True, False)]
     done = 0
     results: dict[str, Any] = {}
-    pool = pool or TrialPool(local=max(1, workers))
+    own = pool is None
+    pool = pool or RayPool(workers=max(1, workers))
 
     def one(job: tuple[str, bool, bool]) -> tuple[tuple[str, bool, bool], dict[str, Any]]:
         d, w, s = job
@@ -658,6 +660,8 @@ def push_sweep(
         raise
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+        if own:
+            pool.close()  # type: ignore[attr-defined]
     table = []
     for w in ("standing", "walking"):
         for d in directions:
@@ -697,8 +701,7 @@ def push_sweep(
         "walking_phase": WALK_PUSH_PHASE,
         "resolution_ns": tol,
         "plot": "push-sweep.png",
-        "trials_by_worker": dict(pool.done_by),
-        "trial_retries": pool.retries,
+        "trials_by_node": dict(getattr(pool, "done_by", {})),
     }
 
 
@@ -710,7 +713,7 @@ def run_experiment(
     progress: Progress | None = None,
     workers: int = 1,
     short: bool = False,
-    pool: TrialPool | None = None,
+    pool: Pool | None = None,
     seeds: int = 10,
     plants: tuple[str, ...] = ("realistic",),
     apply: bool = False,
@@ -720,6 +723,9 @@ def run_experiment(
     on ``workers`` local pairs; robustness runs ``seeds`` seeds from ``seed``
     on each of ``plants``."""
     out.mkdir(parents=True, exist_ok=True)
+    if pool is None and name in ("push-sweep", "robustness", "all"):
+        with RayPool(workers=max(1, workers)) as own:
+            return run_experiment(name, out, seed, progress, workers, short, own, seeds, plants, apply)
     if name == "step-response":
         figs = step_response(out, seed, progress, apply)
     elif name == "walk":

@@ -4,7 +4,7 @@ Every seed draws its own robot (model mismatch, sensor biases and drift, see
 :mod:`simrobot.plant`) and its own noise; each of the paper's walks (walk,
 turn, pavement on a 3 degree slope and on +-1 cm tiles) runs on it with the
 stabilizer on and off, judged from the emulator's truth. Trials run side by
-side on a :class:`~liptrack.lab.trials.TrialPool`.
+side as Ray tasks (:class:`~liptrack.lab.batch.RayPool`), locally or on a cluster.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from liptrack.lab.batch import Pool, RayPool
 from liptrack.lab.run import RunOptions, RunResult
-from liptrack.lab.trials import TrialPool
 
 SCENARIOS: tuple[tuple[str, str, str], ...] = (
     ("walk", "walk", "flat"),
@@ -94,13 +94,15 @@ def robustness(
     short: bool = False,
     seeds: int = 10,
     plants: tuple[str, ...] = ("realistic",),
-    pool: TrialPool | None = None,
+    pool: Pool | None = None,
 ) -> dict[str, Any]:
     """Seeds ``seed .. seed + seeds - 1`` of each scenario, stabilizer on and
     off, on each plant. Writes ``robustness.md`` and ``robustness.png``."""
     if seeds < 1:
         raise ValueError("--seeds must be >= 1")
-    pool = pool or TrialPool(local=max(1, workers))
+    if pool is None:
+        with RayPool(workers=max(1, workers)) as own:
+            return robustness(out, seed, progress, workers, short, seeds, plants, own)
     jobs = [
         (label, sc, terrain, s, stab, plant)
         for plant in plants

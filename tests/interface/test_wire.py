@@ -47,17 +47,6 @@ def test_keys_are_under_the_robot_namespace():
             wire.Keys(bad)
 
 
-def test_worker_keys_beside_the_robots():
-    w = wire.WorkerKeys("hostb")
-    assert w.trial.startswith(wire.WORKERS_NS + "/") and w.alive.startswith(wire.WORKERS_NS + "/alive/")
-    assert wire.WorkerKeys.name_of_alive(w.alive) == "hostb"
-    # no robot's namespace can contain a worker key
-    assert not wire.WORKERS_NS.startswith(wire.Keys("r2").ns)
-    for bad in ("", "a/b", "x*"):
-        with pytest.raises(ValueError):
-            wire.WorkerKeys(bad)
-
-
 good = wire.encode(sample(wire.Sensors))
 
 

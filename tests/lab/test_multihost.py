@@ -26,14 +26,20 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_compose_file_is_valid():
     c = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
     svc = c["services"]
-    assert set(svc) == {"router", "sim", "controller", "recorder", "dashboard", "worker"}
+    assert set(svc) == {"router", "sim", "controller", "recorder", "dashboard", "ray-head", "ray-worker", "lab"}
     assert svc["router"]["image"].startswith("eclipse/zenoh")
-    for name in ("sim", "controller", "recorder", "dashboard", "worker"):
+    for name in ("sim", "controller", "recorder", "dashboard"):
         s = svc[name]
         assert s["build"]["dockerfile"] == "docker/Dockerfile" and "router" in s["depends_on"]
         assert s["environment"]["LIPTRACK_CONNECT"] == "tcp/router:7447"
-        assert s["command"][0] in ("sim", "controller", "record", "dashboard", "worker")
-    assert svc["worker"]["profiles"] == ["batch"]  # batch trials only when asked for
+        assert s["command"][0] in ("sim", "controller", "record", "dashboard")
+    # batch trials on a Ray cluster, only when asked for
+    for name in ("ray-head", "ray-worker", "lab"):
+        assert svc[name]["profiles"] == ["batch"] and svc[name]["build"]["dockerfile"] == "docker/Dockerfile"
+    assert svc["ray-head"]["entrypoint"] == ["ray"] and "--head" in svc["ray-head"]["command"]
+    assert (
+        "ray-head:6379" in svc["ray-worker"]["command"] and svc["lab"]["environment"]["RAY_ADDRESS"] == "ray-head:6379"
+    )
     assert "sessions:/sessions" in svc["recorder"]["volumes"] and "sessions" in c["volumes"]
     assert svc["dashboard"]["ports"] == ["127.0.0.1:8080:8080"]
     assert "LIPTRACK_TOKEN" in svc["dashboard"]["environment"]
@@ -82,13 +88,11 @@ def test_services_listen_on_loopback_only(tmp_path):
         "recorder": spawn(["liptrack.cli", "record", *net.args, "--out", str(tmp_path / "r.mcap")]),
         "dashboard": spawn(["dashboard", *net.args, "--port", str(port)]),
         "router": spawn(["liptrack.cli", "router", "--listen", f"tcp/127.0.0.1:{free_port()}"]),
-        "worker": spawn(["liptrack.cli", "worker", *net.args, "--name", "wl" + net.robot]),
     }
     try:
         with client(net, listen=False) as s:
             wait_alive(s, net.keys.alive_dashboard, timeout=60)
             wait_alive(s, net.keys.alive_recorder, timeout=60)
-            wait_alive(s, wire.WorkerKeys("wl" + net.robot).alive, timeout=60)
             time.sleep(1.0)
         for name, p in procs.items():
             addrs = _listening(p.pid)
@@ -242,45 +246,3 @@ def test_emulator_and_controller_on_two_hosts_through_a_router():
         obs = run_in(a, "-c", OBSERVER, robot, router)
         out, err = obs.communicate(timeout=300)
         assert "WALKED 2" in out, out + err[-2000:]
-
-
-@pytest.mark.integration
-@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
-def test_push_sweep_trials_on_a_worker_on_another_host(tmp_path):
-    """The router and `liptrack experiment push-sweep --remote --workers 0` on
-    host A, a `liptrack worker` on host B: every trial runs on B, through the
-    router, and the sweep's figures come back to A."""
-    import json
-
-    with _two_hosts("10.78.0") as (a, b, run_in):
-        router = "tcp/10.78.0.1:7447"
-        cli = ("-m", "liptrack.cli")
-        run_in(a, *cli, "router", "--listen", router, "-q")
-        run_in(b, *cli, "worker", "--connect", router, "--name", "hostb", "--slots", "2", "-q")
-        head = run_in(
-            a,
-            *cli,
-            "experiment",
-            "push-sweep",
-            "--short",
-            "--remote",
-            "--connect",
-            router,
-            "--workers",
-            "0",
-            "--wait",
-            "60",
-            "--out",
-            str(tmp_path / "ps"),
-            "--json",
-        )
-        out, err = head.communicate(timeout=600)
-    assert head.returncode == 0, err[-3000:]
-    figs = json.loads(out)
-    assert "worker hostb on" in err
-    # every trial ran on host B
-    assert set(figs["trials_by_worker"]) == {"hostb"} and figs["trials_by_worker"]["hostb"] >= 4
-    standing = next(r for r in figs["table"] if r["condition"] == "standing")
-    walking = next(r for r in figs["table"] if r["condition"] == "walking")
-    assert standing["stabilizer_on_ns"] >= 10.0  # about 23 N s measured with the full sweep
-    assert walking["stabilizer_off_ns"] == 0.0  # open loop, the walk falls without a push
