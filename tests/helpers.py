@@ -33,7 +33,8 @@ class Net:
 
 
 def spawn(module_args: list[str], quiet: bool = True) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # the service stops when this test process dies, however it dies (liptrack.cliargs.PARENT_ENV)
+    env = dict(os.environ, PYTHONUNBUFFERED="1", LIPTRACK_PARENT_PID=str(os.getpid()))
     return subprocess.Popen(
         [sys.executable, "-m", *module_args],
         env=env,
@@ -139,3 +140,15 @@ def children(pid: int) -> list[int]:
             except (OSError, ValueError, IndexError):
                 pass
     return out
+
+
+def require(missing: str | None) -> None:
+    """Skip a test whose tool (a browser, network namespaces...) is missing,
+    with the reason; under CI (``$CI`` set) fail instead: CI must provide it."""
+    import pytest
+
+    if not missing:
+        return
+    if os.environ.get("CI"):
+        pytest.fail(f"CI must provide this: {missing} (.ci/run installs it)", pytrace=False)
+    pytest.skip(missing)

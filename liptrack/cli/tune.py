@@ -41,6 +41,9 @@ def _run(args: argparse.Namespace) -> int:
         test = parse_seeds(args.test_seeds, "--test-seeds")
         if args.trials < 1:
             raise ValueError("--trials must be >= 1")
+        both = sorted(set(train) & set(test))
+        if both:
+            raise ValueError(f"the test seeds must not be training seeds (both: {both})")
         if args.workers is not None and args.workers < 1:
             raise ValueError("--workers must be >= 1")
     except ValueError as e:

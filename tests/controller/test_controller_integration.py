@@ -101,6 +101,8 @@ def test_sensor_loss_and_return(system):
     assert "no sensors" in ev.message
     sim2 = spawn(["simrobot", *net.args, "--mode", "lockstep"])
     with services(sim2):
-        back = tele.wait(lambda m: m.reset_count != before.reset_count and m.state == "standing", timeout=60)
-        assert back.tick < before.tick + 2000  # a fresh robot: its ticks started again
+        first = tele.wait(lambda m: m.reset_count != before.reset_count, timeout=60)
+        assert first.tick < 20 < before.tick  # a fresh robot: its ticks started again from 0
+        back = tele.wait(lambda m: m.reset_count == first.reset_count and m.state == "standing", timeout=60)
+        assert back.tick > first.tick
         assert any(e.kind == "robot_reset" for e in events.snapshot())

@@ -3,6 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
+from helpers import require
 
 from controller.motion.kinematics import IK_JOINTS
 from controller.motion.pattern import default_stand_joints
@@ -101,7 +102,7 @@ def test_kinematics_per_tick_calls_hold_no_native_memory(kin):
     from liptrack import memstats
 
     if memstats._mallinfo2 is None:
-        pytest.skip("needs glibc's mallinfo2")
+        require("needs glibc's mallinfo2")
     joints = default_stand_joints(kin)
     R = rpy(0.02, -0.03, 0.1)
 

@@ -128,8 +128,8 @@ def test_hull_contains_points_and_closest_point(pts, q):
     H = convex_hull(P)
     assume(len(H) >= 3)
     area = 0.5 * sum(H[i, 0] * H[(i + 1) % len(H), 1] - H[(i + 1) % len(H), 0] * H[i, 1] for i in range(len(H)))
-    assume(area > 1e-6)
-    assert area > 0  # CCW
+    assume(abs(area) > 1e-6)  # not degenerate (collinear points)
+    assert area > 0  # counter-clockwise, whichever order the points came in
     for p in P:
         assert contains(H, p, margin=1e-9)
     c = closest_point(H, np.array(q))

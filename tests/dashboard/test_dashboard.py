@@ -120,9 +120,10 @@ def _have_browser() -> str | None:
 
 
 @pytest.mark.integration
-@pytest.mark.skipif(_have_browser() is not None, reason=_have_browser() or "")
 def test_dashboard_end_to_end(tmp_path):
-    from helpers import Net, client, query, services, spawn, wait_alive
+    from helpers import Net, client, query, require, services, spawn, wait_alive
+
+    require(_have_browser())
     from playwright.sync_api import sync_playwright
 
     from liptrack.lab.run import RunOptions, free_port, run_scenario
@@ -176,7 +177,7 @@ def test_dashboard_end_to_end(tmp_path):
                 box.fill("3.5")
                 box.press("Enter")
                 page.wait_for_timeout(300)
-                page.get_by_role("button", name="Apply").click()
+                page.get_by_role("button", name="Apply", exact=True).click()
                 page.get_by_text("applied: k_c").wait_for(timeout=10000)
                 got = msgspec.json.decode(query(s, net.keys.params, None))
                 assert got["params"]["k_c"] == 3.5
@@ -184,14 +185,14 @@ def test_dashboard_end_to_end(tmp_path):
                 box.fill("-1")
                 box.press("Enter")
                 page.wait_for_timeout(300)
-                page.get_by_role("button", name="Apply").click()
+                page.get_by_role("button", name="Apply", exact=True).click()
                 page.get_by_text("out of range").first.wait_for(timeout=10000)
                 page.wait_for_timeout(500)
                 assert float(box.input_value()) == 3.5
                 assert msgspec.json.decode(query(s, net.keys.params, None))["params"]["k_c"] == 3.5
                 # replay: open the session and scrub: the robot moves
                 page.get_by_text("Replay", exact=True).click()
-                page.get_by_role("button", name="Open").click()
+                page.get_by_role("button", name="Open", exact=True).click()
                 page.get_by_text("s.mcap").first.wait_for(timeout=30000)
                 t_box = _input_after(page, "Time [s]")
                 t_box.fill("1.0")

@@ -78,7 +78,9 @@ def test_experiment_walk_short_writes_figures_and_plot(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     figs = json.loads(r.stdout)
     assert figs["fell"] is False and figs["steps_completed"] == 3
-    assert figs["com_rms_m"] < 0.05 and figs["zmp_rms_m"] < 0.15
+    # from truth on the realistic plant, 3 steps, seed 0: CoM 8.5 mm, ZMP 35 mm rms (about 3x and 2.3x margins)
+    assert figs["plant"] == "realistic"
+    assert figs["com_rms_m"] < 0.025 and figs["zmp_rms_m"] < 0.08 and figs["zmp_mod_rms_m"] < 0.08
     assert (tmp_path / "walk.png").stat().st_size > 10000
     assert json.loads((tmp_path / "walk.json").read_text())["distance_m"] == pytest.approx(figs["distance_m"])
     assert (tmp_path / "sessions" / "walk.mcap").exists()

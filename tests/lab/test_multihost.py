@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from helpers import Net, client, spawn, stop, wait_alive
+from helpers import Net, client, require, spawn, stop, wait_alive
 
 from liptrack import wire
 from liptrack.lab.run import RunOptions, free_port, run_scenario
@@ -78,8 +78,8 @@ def _listening(pid: int) -> list[str]:
 
 
 @pytest.mark.integration
-@pytest.mark.skipif(shutil.which("ss") is None, reason="ss (iproute2) is not installed")
 def test_services_listen_on_loopback_only(tmp_path):
+    require(None if shutil.which("ss") else "ss (iproute2) is not installed: apt-get install -y iproute2")
     net = Net()
     port = free_port()
     procs = {
@@ -107,17 +107,22 @@ def test_services_listen_on_loopback_only(tmp_path):
 
 @pytest.mark.integration
 def test_two_robots_one_network_no_crosstalk():
+    """Two emulator+controller pairs on one Zenoh network: a subscriber to
+    everything (``liptrack/**``) sees each robot's sensors and commands under
+    its own keys only. Each emulator process has its own reset_count range, so
+    a sensor or command of robot A carried under robot B's keys would show B's
+    keys with A's reset counts."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     names = ["ra" + uuid.uuid4().hex[:6], "rb" + uuid.uuid4().hex[:6]]
     results = {}
-    seen: list[str] = []
-    net = Net()
-    net.endpoint = endpoint
+    seen: list[tuple[str, bytes]] = []
     from liptrack.config import NetworkConfig
     from liptrack.net import open_session
 
     with open_session(NetworkConfig(robot=names[0], endpoint=endpoint)) as s:
-        sub = s.declare_subscriber(f"{wire.PREFIX}/{names[0]}/**", lambda smp: seen.append(str(smp.key_expr)))
+        sub = s.declare_subscriber(
+            f"{wire.PREFIX}/**", lambda smp: seen.append((str(smp.key_expr), smp.payload.to_bytes()))
+        )
 
         def go(name: str) -> None:
             results[name] = run_scenario(
@@ -135,7 +140,20 @@ def test_two_robots_one_network_no_crosstalk():
         assert r.ok and not r.fell and r.steps_completed == 2, (n, r.error)
         last = r.data["tele"][-1]
         assert last.stale_sensors == 0 and last.bad_messages == 0 and last.duplicate_sensors < 50
-    assert seen and all(k.startswith(f"{wire.PREFIX}/{names[0]}/") for k in seen)
+    resets: dict[str, dict[str, set[int]]] = {n: {"sensors": set(), "command": set()} for n in names}
+    for key, payload in seen:
+        robot = key.split("/")[1]
+        assert robot in names, key  # nothing else on this network
+        if key.endswith("/sim/sensors"):
+            resets[robot]["sensors"].add(wire.decode(payload, wire.Sensors).reset_count)
+        elif key.endswith("/ctrl/command"):
+            resets[robot]["command"].add(wire.decode(payload, wire.Command).reset_count)
+    a, b = names
+    for n in names:
+        assert resets[n]["sensors"] and resets[n]["command"], (n, resets[n])  # both robots were seen
+        assert resets[n]["command"] <= resets[n]["sensors"]  # its commands answer its own emulator
+    assert not (resets[a]["sensors"] & resets[b]["sensors"])  # two emulators, told apart
+    assert not (resets[a]["command"] & resets[b]["sensors"]) and not (resets[b]["command"] & resets[a]["sensors"])
 
 
 def _can_netns() -> str | None:
@@ -231,8 +249,8 @@ def _two_hosts(subnet: str) -> Iterator[tuple[str, str, Callable[..., subprocess
 
 
 @pytest.mark.integration
-@pytest.mark.skipif(_can_netns() is not None, reason=_can_netns() or "")
 def test_emulator_and_controller_on_two_hosts_through_a_router():
+    require(_can_netns())
     """Two Linux network namespaces joined by a veth pair; the router and the
     emulator on host A (10.77.0.1), the controller on host B (10.77.0.2)."""
     with _two_hosts("10.77.0") as (a, b, run_in):

@@ -189,8 +189,9 @@ def test_wrong_state_requests_refused():
                 query(s, net.keys.ctrl_control, wire.encode(wire.CtrlControlRequest(op="start", pattern="walk"))),
                 wire.CtrlControlReply,
             )
-            # no emulator: the controller is idle; a walk waits for standing, and says so
-            assert rep.ok or "emulator" in (rep.error or "")
+            # no emulator yet: the controller is idle; the walk is queued until it stands
+            assert rep.ok and rep.status is not None and rep.status.state == "idle", rep
+            assert rep.status.pattern == "walk"
             rep = wire.decode(
                 query(s, net.keys.ctrl_control, wire.encode(wire.CtrlControlRequest(op="start", pattern="jog"))),
                 wire.CtrlControlReply,
@@ -219,13 +220,16 @@ def test_soak_short():
     assert d["ticks"] > 0.4 * 60 / 0.005 * 0.8  # it ran in real time
     assert d["sensor_messages_lost"] < 0.01 * d["sensor_messages_seen"]
     assert d["falls"] == 0
-    assert all(abs(v) < 20 for v in d["memory"].values())
+    # each process's memory from the first sample to the last: start-up growth
+    # only in 24 s (measured +1 to +6 %); an hour's soak is in the README
+    mem = d["memory"]
+    assert {"rss_sim_growth_pct", "rss_controller_growth_pct"} <= set(mem), mem
+    assert all(abs(v) < 15 for v in mem.values()), mem
     assert len(d["actions"]) >= 2
     cm = d["controller_memory"]  # the controller's own figures, from its status replies
     assert cm["rss_kb"]["last"] > 50_000 and cm["py_blocks"]["last"] > 10_000
 
 
-@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc")
 @pytest.mark.parametrize(
     "command", [["run", "--scenario", "walk"], ["experiment", "walk", "--short", "--out", "{tmp}"]]
 )

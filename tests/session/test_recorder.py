@@ -125,6 +125,7 @@ def test_replay_publishes_same_payloads_in_order(recorded):
     assert got.raw == want
 
 
+@pytest.mark.integration
 def test_csv_export(recorded, tmp_path):
     path, _ = recorded
     out = tmp_path / "tele.csv"

@@ -364,14 +364,15 @@ def stand_joint_angles(joint_names: list[str]) -> dict[str, float]:
     return q
 
 
-def main() -> None:
+def main(out: Path = HERE / "robot.xml") -> None:
+    """Write the model (with its stand keyframe) to ``out`` (default: beside this script)."""
     import mujoco
     import numpy as np
 
     xml, joints = build()
-    (HERE / "robot.xml").write_text(xml)
+    out.write_text(xml)
     names = [n for n, _ in joints]
-    model = mujoco.MjModel.from_xml_path(str(HERE / "robot.xml"))
+    model = mujoco.MjModel.from_xml_path(str(out))
     data = mujoco.MjData(model)
     qd = stand_joint_angles(names)
     for n, v in qd.items():
@@ -391,11 +392,13 @@ def main() -> None:
     ctrl = " ".join(f"{qd[n]:.6g}" for n in names)
     key = f'  <keyframe>\n    <key name="stand" qpos="{qpos}" ctrl="{ctrl}"/>\n  </keyframe>\n'
     xml = xml.replace("</mujoco>\n", key + "</mujoco>\n")
-    (HERE / "robot.xml").write_text(xml)
+    out.write_text(xml)
     zs = [data.geom_xpos[i][2] + model.geom_size[i][2] for i in range(model.ngeom)]
     print(f"mass {mass:.3f} kg, stand CoM {np.round(com, 4)}, height {max(zs):.3f} m")
     print(f"pelvis z {data.qpos[2]:.4f}, joints {len(names)}")
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE / "robot.xml")

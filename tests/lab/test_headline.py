@@ -1,0 +1,100 @@
+"""The README's headline claims, over real processes (the emulator and the
+controller as separate processes over Zenoh), on the default realistic plant,
+judged from the emulator's truth as `liptrack run` does."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+
+def run(*args: str, timeout: float = 400) -> dict:
+    r = subprocess.run(
+        [sys.executable, "-m", "liptrack", "run", *args, "--json"], capture_output=True, text=True, timeout=timeout
+    )
+    assert r.stdout.strip(), r.stderr[-2000:]
+    d = json.loads(r.stdout)
+    assert d["plant"] == "realistic" and d["physics_errors"] == 0
+    return d
+
+
+def test_ten_step_walk():
+    """Figs. 11-13: the 0.265 m / 1.1 s walk, 10 steps. Measured (seed 0): 2.44 m,
+    CoM rms 31 mm, ZMP rms 52 mm, worst landed foot 46 mm (all from truth,
+    in the world)."""
+    d = run("--scenario", "walk")
+    assert d["ok"] and not d["fell"] and d["steps_completed"] == 10, d
+    assert 2.3 < d["distance_m"] < 2.6 and abs(d["yaw_deg"]) < 5
+    assert d["com_rms_m"] < 0.08 and d["zmp_rms_m"] < 0.12 and d["foot_err_max_m"] < 0.12
+
+
+def test_ninety_degree_turn():
+    """Figs. 14-16: the clockwise 90 degree turn ends within 5 degrees of it."""
+    d = run("--scenario", "turn")
+    assert d["ok"] and not d["fell"], d
+    assert abs(d["yaw_deg"] - -90.0) <= 5.0, d["yaw_deg"]
+
+
+def test_pavement_pattern_on_a_slope():
+    """Section V-C: the flat-ground pavement pattern on a 3 degree slope, no fall."""
+    d = run("--scenario", "pavement", "--terrain", "slope:3")
+    assert d["ok"] and not d["fell"] and d["steps_completed"] >= 15, d
+    assert d["distance_m"] > 2.5
+
+
+def test_a_push_while_walking_is_survived():
+    """6 N s sideways in the middle of the second single support of a 4-step
+    walk: the stabilizer survives it; the same push on the open-loop robot is
+    not a fair comparison (it falls unpushed), so the test is that the pushed
+    walk completes and the push really happened."""
+    at = 1.0 + 1.1 + 0.5 * 0.88
+    d = run("--scenario", "walk", "--steps", "4", "--push", f"{at}:0,60,0:0.1")
+    assert d["ok"] and not d["fell"] and d["steps_completed"] == 4, d
+    calm = run("--scenario", "walk", "--steps", "4")
+    # the push shows in the truth: the CoM strays further from the pattern than unpushed
+    assert d["com_max_m"] > calm["com_max_m"] + 0.005, (d["com_max_m"], calm["com_max_m"])
+
+
+def test_liptrack_up_walks_in_realtime(tmp_path):
+    """`liptrack up --autostart walk --no-dashboard`: emulator, controller and
+    recorder in real time; the robot stands up and walks. Judged afterwards
+    from the recorded session's truth (`replay --summary`)."""
+    rec = tmp_path / "up.mcap"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "liptrack", "up", "--autostart", "walk", "--no-dashboard", "--record", str(rec)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        cwd=tmp_path,
+    )
+    try:
+        time.sleep(16.0)  # start, calibrate, stand (about 5 s), then walk for about 10 s
+        assert p.poll() is None, p.stderr.read()[-2000:] if p.stderr else ""
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    r = subprocess.run(
+        [sys.executable, "-m", "liptrack", "replay", str(rec), "--summary", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads(r.stdout)
+    assert s["plant"] == "realistic" and not s["fell"] and s["physics_errors"] == 0
+    assert [p_["pattern"] for p_ in s["patterns"]] == ["walk"]
+    assert s["distance_m"] > 0.5  # walking, in real time, several steps in
+    assert s["com_rms_m"] is not None and s["com_rms_m"] < 0.08
