@@ -74,7 +74,7 @@ def test_stand_walk_push_and_parameters(system):
     # telemetry carries what a tuner needs
     assert last.K == pytest.approx(p["K"])  # k_c does not change K
     assert last.compute_s > 0 and last.params_version == 1
-    assert stop(ctrl, signal.SIGINT) < 2.0
+    assert stop(ctrl, signal.SIGINT) < 4.0  # measured 0.1-0.5 s
 
 
 def test_fall_refusal_and_reset(system):

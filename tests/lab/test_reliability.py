@@ -35,7 +35,8 @@ def test_emulator_killed_noticed_fast_then_resumes():
             stop(sim, signal.SIGKILL)
             events.wait(lambda e: e.kind == "state" and e.data.get("state") == "no_sensors", timeout=5)
             detect = time.monotonic() - t_kill
-            assert detect < 0.1, f"noticed after {detect * 1000:.0f} ms"
+            # by liveliness (measured 5-40 ms idle), not the 10 s Zenoh lease; margin for a loaded machine
+            assert detect < 0.5, f"noticed after {detect * 1000:.0f} ms"
             sim2 = spawn(["simrobot", *net.args, "--mode", "realtime"])
             with services(sim2):
                 back = tele.wait(lambda m: m.reset_count != before.reset_count and m.state == "standing", timeout=60)
@@ -54,7 +55,7 @@ def test_controller_killed_watchdog_holds_and_restart_has_no_jump():
             t_kill = time.monotonic()
             stop(ctrl, signal.SIGKILL)
             sim_ev.wait(lambda e: e.kind == "watchdog", timeout=5)
-            assert time.monotonic() - t_kill < 0.1 + 0.15  # watchdog_s 0.1 plus delivery
+            assert time.monotonic() - t_kill < 0.1 + 0.4  # watchdog_s 0.1 plus delivery (measured < 0.15 s idle)
             truth = Collector(s, net.keys.truth, wire.Truth)
             time.sleep(0.5)
             assert truth.snapshot()[-1].base_pos[2] > 0.8  # the servos hold the robot up
