@@ -48,6 +48,7 @@ from liptrack.maths.rotations import mean_yaw, yaw_of
 from liptrack.memstats import process_memory
 from liptrack.net import Latest, open_session
 from liptrack.params import ParamError, ParamSet, describe, get_params
+from liptrack.realtime import GcPause, normal_thread, tick_thread
 
 log = logging.getLogger("controller")
 
@@ -79,7 +80,8 @@ class Core:
         self.events: list[tuple[str, str, dict[str, Any]]] = []
         self.started: list[tuple[Pattern, int, int, np.ndarray]] = []
         """Patterns started and not yet announced: (pattern, tick, reset_count, world_from_pattern)."""
-        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pattern")
+        # pattern generation (seconds of CPU) must never inherit the tick's realtime priority
+        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pattern", initializer=normal_thread)
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -474,6 +476,7 @@ class ControllerService:
         self.last_cmd_bytes = b""
         self.last_sensor_wall = time.monotonic()
         self.tele_dropped = 0
+        self.realtime_report: Any = None
 
     # ------------------------------------------------------------ callbacks
     def _enqueue(self, kind: str, query: zenoh.Query) -> None:
@@ -607,7 +610,21 @@ class ControllerService:
         core = self.core
         dt = core.dt
         realtime = self.c.mode == "realtime"
+        gcp = None
+        if realtime:
+            # the helper threads exist already (telemetry) or drop back (patterns)
+            self.realtime_report = tick_thread(self.c.rt_priority, self.c.rt_cpu, self.c.lock_memory)
+            gcp = GcPause()
+        try:
+            self._loop(stop, core, dt, realtime, gcp)
+        finally:
+            if gcp is not None:
+                gcp.close()
+
+    def _loop(self, stop: threading.Event, core: Core, dt: float, realtime: bool, gcp: GcPause | None) -> None:
         while not stop.is_set():
+            if gcp is not None:
+                gcp.idle()
             self.wake.wait(timeout=0.01)
             self.wake.clear()
             self.handle_requests()

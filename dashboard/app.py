@@ -602,8 +602,11 @@ class Dashboard:
 
 def main(cfg: Config, stop: threading.Event | None = None, ready: Any = None) -> int:
     """Serve the dashboard until ``stop`` is set. ``ready(url)`` is called once serving."""
+    from liptrack.realtime import background
+
     stop = stop or threading.Event()
     d = cfg.dashboard
+    background(d.nice)  # never take the ticks' CPU
     token = d.token or os.environ.get("LIPTRACK_TOKEN", "")
     with open_session(cfg.network) as session:
         try:

@@ -281,6 +281,14 @@ class SimConfig:
     """After a reset, simulate this long holding the stand posture before tick 0,
     so the robot starts at rest on the floor (s)."""
     status_period_s: float = 0.1
+    rt_priority: int = 80
+    """Realtime mode: SCHED_FIFO priority of the tick thread (1-99, 0 = none),
+    where the OS permits it (else one warning)."""
+    rt_cpu: int | None = 0
+    """Realtime mode: pin the tick thread to this CPU (None = not pinned)."""
+    spin_s: float = 0.0003
+    """Realtime mode: spin this long before each deadline instead of sleeping
+    (sleep overshoots by tens of microseconds or more), s."""
     publish_truth: bool = True
     pushes: tuple[PushConfig, ...] = ()
     net_faults: NetFaultConfig = field(default_factory=NetFaultConfig)
@@ -290,6 +298,9 @@ class SimConfig:
         check(1 <= self.substeps <= 50, "substeps", "must be in [1, 50]")
         check(0.0002 <= self.dt / self.substeps <= 0.0025, "substeps", "dt/substeps must be 0.2 to 2.5 ms")
         check(self.watchdog_s > 0.0, "watchdog_s", "must be > 0")
+        check(0 <= self.rt_priority <= 99, "rt_priority", "must be in [0, 99]")
+        check(self.rt_cpu is None or self.rt_cpu >= 0, "rt_cpu", "must be >= 0")
+        check(0.0 <= self.spin_s <= 0.002, "spin_s", "must be in [0, 0.002] s")
         check(self.republish_s > 0.0, "republish_s", "must be > 0")
 
         try:
@@ -317,12 +328,21 @@ class ControllerConfig:
     autostart: str = ""
     """Built-in pattern to start once standing ("" = none)."""
     telemetry: bool = True
+    rt_priority: int = 80
+    """Realtime mode: SCHED_FIFO priority of the tick thread (1-99, 0 = none),
+    where the OS permits it (else one warning)."""
+    rt_cpu: int | None = 1
+    """Realtime mode: pin the tick thread to this CPU (None = not pinned)."""
+    lock_memory: bool = True
+    """Realtime mode: mlockall, so the tick never waits for a page fault."""
     gains: Gains = field(default_factory=Gains)
     thresholds: Thresholds = field(default_factory=Thresholds)
     landing: LandingParams = field(default_factory=LandingParams)
 
     def validate(self) -> None:
         check(self.sensor_timeout_s > 0, "sensor_timeout_s", "must be > 0")
+        check(0 <= self.rt_priority <= 99, "rt_priority", "must be in [0, 99]")
+        check(self.rt_cpu is None or self.rt_cpu >= 0, "rt_cpu", "must be >= 0")
         check(self.calibrate_s >= 0 and self.ramp_s >= 0 and self.settle_s >= 0, "calibrate_s", "times must be >= 0")
         if self.autostart:
             check(self.autostart in BUILTIN_PATTERNS, "autostart", f"must be one of {list(BUILTIN_PATTERNS)} or empty")
@@ -349,11 +369,14 @@ class RecorderConfig:
     compression: Literal["zstd", "lz4", "none"] = "zstd"
     scene_rate_hz: float = 20.0
     """Rate of the Foxglove 3D messages (frames, markers)."""
+    nice: int = 10
+    """Lower the recorder's priority by this much, so it never takes the tick's CPU (0 = no)."""
 
     def validate(self) -> None:
         check(4096 <= self.chunk_size <= 64 << 20, "chunk_size", "must be in [4096, 67108864] bytes")
         check(0.0 <= self.flush_s <= 60.0, "flush_s", "must be in [0, 60] s")
         check(0.0 <= self.scene_rate_hz <= 200.0, "scene_rate_hz", "must be in [0, 200] Hz")
+        check(0 <= self.nice <= 19, "nice", "must be in [0, 19]")
 
 
 @dataclass(frozen=True)
@@ -364,10 +387,13 @@ class DashboardConfig:
     """Write token required for actions when serving beyond loopback ($LIPTRACK_TOKEN)."""
     rate_hz: float = 30.0
     window_s: float = 8.0
+    nice: int = 10
+    """Lower the dashboard's priority by this much, so it never takes the tick's CPU (0 = no)."""
 
     def validate(self) -> None:
         check(0 < self.port < 65536, "port", "must be a TCP port")
         check(1.0 <= self.rate_hz <= 120.0, "rate_hz", "must be in [1, 120]")
+        check(0 <= self.nice <= 19, "nice", "must be in [0, 19]")
 
 
 @dataclass(frozen=True)

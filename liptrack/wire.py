@@ -242,6 +242,15 @@ class SimStatus(Struct, kw_only=True, forbid_unknown_fields=True):
     """MuJoCo warnings (any kind) since the emulator started."""
     physics_errors: int = 0
     """Divergences (the robot was reset) since the emulator started."""
+    sensors_sent: int = 0
+    """Sensor messages published (lockstep republishes included)."""
+    commands_applied: int = 0
+    """Ticks whose physics ran with a fresh command answering their sensors."""
+    ticks_without_command: int = 0
+    """Ticks that ran without one (``ticks_total - commands_applied``): late,
+    lost or watchdog ticks."""
+    overruns: int = 0
+    """Realtime: deadlines missed because a tick overran its 5 ms."""
 
 
 class Event(Struct, kw_only=True, forbid_unknown_fields=True):

@@ -22,6 +22,7 @@ import os
 import queue
 import threading
 import time
+from typing import Any
 
 import zenoh
 
@@ -66,6 +67,14 @@ class SimService:
         self.stale = 0
         self.bad = 0
         self.watchdog_trips = 0
+        self.sensors_sent = 0
+        """Sensor messages published (republishes included)."""
+        self.commands_applied = 0
+        """Ticks whose physics ran with a fresh command answering them."""
+        self.overruns = 0
+        """Realtime: deadlines missed because a tick overran its period."""
+        self.realtime_report: Any = None
+        self._truth_bytes = b""
         self.state = "waiting"
         self.last_cmd_wall = time.monotonic()
         self._last_status = 0.0
@@ -114,6 +123,10 @@ class SimService:
             plant=self.scfg.plant,
             physics_warnings=e.physics_warnings,
             physics_errors=e.physics_errors,
+            sensors_sent=self.sensors_sent,
+            commands_applied=self.commands_applied,
+            ticks_without_command=max(0, self.ticks_total - self.commands_applied),
+            overruns=self.overruns,
         )
 
     def event(self, kind: str, message: str, **data: object) -> None:
@@ -123,13 +136,8 @@ class SimService:
         self.pub_events.put(wire.encode(ev))
 
     def publish_sensors(self) -> None:
-        self._sensor_bytes = wire.encode(self.emu.sensors())
-        if self.link is not None:
-            self.link.send(self._sensor_bytes)
-        else:
-            self.pub_sensors.put(self._sensor_bytes)
-        if self.scfg.publish_truth:
-            self.pub_truth.put(wire.encode(self.emu.truth()))
+        self._prepare_sensors()
+        self._publish_prepared()
 
     def maybe_status(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -260,6 +268,7 @@ class SimService:
             if cmd is None:
                 if now - last_pub >= self.scfg.republish_s:
                     self.pub_sensors.put(self._sensor_bytes)  # same tick, same bytes
+                    self.sensors_sent += 1
                     last_pub = now
                 if now - self.last_cmd_wall > self.scfg.watchdog_s:
                     self.set_state("waiting")
@@ -268,41 +277,100 @@ class SimService:
             self.last_cmd_wall = now
             self.set_state("running")
             self.emu.set_command(cmd.q_ref)
+            self.commands_applied += 1
             self.step()
             self.publish_sensors()
             last_pub = time.monotonic()
             self.maybe_status()
 
     def run_realtime(self, stop: threading.Event) -> None:
+        """Ticks on absolute deadlines (``next += dt``). Each tick: publish the
+        sensors prepared for this deadline (sleeping, then spinning the last
+        ``spin_s``); take the command answering them as soon as it arrives, or
+        at the cutoff (the deadline minus the time a step takes); step the
+        physics and prepare the next sensors in the slack before the next
+        deadline. A command missing at the cutoff is counted late and the
+        previous one is reused; the watchdog holds the servos after ``watchdog_s``."""
+        from liptrack.realtime import GcPause, tick_thread
+
         self.announce_plant()
+        sc = self.scfg
         dt = self.emu.dt
+        self.realtime_report = tick_thread(sc.rt_priority, sc.rt_cpu)
+        gcp = GcPause()
         self.last_cmd_wall = time.monotonic()
-        next_t = time.perf_counter()
         self.state = "waiting"
-        while not stop.is_set():
-            if self.handle_requests():
-                self.last_cmd_wall = time.monotonic()
-            self.publish_sensors()
-            next_t += dt
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -dt:
-                # overloaded: skip the missed deadlines instead of bursting
-                missed = int(-delay // dt)
-                next_t += missed * dt
-            cmd = self.take_command()
-            now = time.monotonic()
-            if cmd is not None:
-                self.last_cmd_wall = now
-                self.emu.set_command(cmd.q_ref)
-                self.set_state("running")
-            elif self.state == "running":
-                self.late += 1  # reuse the previous command this tick
-                if now - self.last_cmd_wall > self.scfg.watchdog_s:
-                    self.set_state("watchdog")
-            self.step()
-            self.maybe_status()
+        budget = 0.001  # s a step (physics + sensors) takes: measured below
+        deadline = time.perf_counter()
+        self._prepare_sensors()
+        try:
+            while not stop.is_set():
+                self._publish_prepared()
+                self.maybe_status()
+                next_deadline = deadline + dt
+                cutoff = next_deadline - min(0.8 * dt, 1.5 * budget + 0.0003)
+                cmd = None
+                reset = False
+                while True:
+                    if self.handle_requests():
+                        reset = True
+                        break
+                    cmd = self.take_command()
+                    if cmd is not None:
+                        break
+                    remaining = cutoff - time.perf_counter()
+                    if remaining <= 0.0:
+                        break
+                    self.wake.wait(min(remaining, 0.002))
+                    self.wake.clear()
+                if reset:  # the robot restarted: its tick 0 now
+                    self.last_cmd_wall = time.monotonic()
+                    self._prepare_sensors()
+                    deadline = time.perf_counter()
+                    continue
+                now = time.monotonic()
+                if cmd is not None:
+                    self.last_cmd_wall = now
+                    self.emu.set_command(cmd.q_ref)
+                    self.commands_applied += 1
+                    self.set_state("running")
+                elif self.state == "running":
+                    self.late += 1  # reuse the previous command this tick
+                    if now - self.last_cmd_wall > sc.watchdog_s:
+                        self.set_state("watchdog")
+                t0 = time.perf_counter()
+                self.step()
+                self._prepare_sensors()
+                budget = 0.9 * budget + 0.1 * (time.perf_counter() - t0)
+                gcp.idle()
+                # to the next deadline: sleep, then spin the last part
+                now_p = time.perf_counter()
+                if now_p > next_deadline + dt:
+                    # overloaded: skip the missed deadlines instead of bursting
+                    missed = int((now_p - next_deadline) // dt)
+                    self.overruns += missed
+                    next_deadline += missed * dt
+                if next_deadline - now_p > sc.spin_s:
+                    time.sleep(next_deadline - now_p - sc.spin_s)
+                while time.perf_counter() < next_deadline:
+                    pass
+                deadline = next_deadline
+        finally:
+            gcp.close()
+
+    def _prepare_sensors(self) -> None:
+        """Encode this tick's sensors (and truth) now, to publish them at the deadline."""
+        self._sensor_bytes = wire.encode(self.emu.sensors())
+        self._truth_bytes = wire.encode(self.emu.truth()) if self.scfg.publish_truth else b""
+
+    def _publish_prepared(self) -> None:
+        if self.link is not None:
+            self.link.send(self._sensor_bytes)
+        else:
+            self.pub_sensors.put(self._sensor_bytes)
+        self.sensors_sent += 1
+        if self._truth_bytes:
+            self.pub_truth.put(self._truth_bytes)
 
     def close(self) -> None:
         if self.link is not None:

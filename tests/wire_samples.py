@@ -55,6 +55,10 @@ def sample(t: type) -> msgspec.Struct:
             plant="realistic",
             physics_warnings=3,
             physics_errors=1,
+            sensors_sent=12,
+            commands_applied=10,
+            ticks_without_command=1,
+            overruns=0,
         )
     if t is wire.Event:
         return wire.Event(source="sim", kind="push", message="hi", data={"a": 1})

@@ -148,11 +148,20 @@ def attitude_update(
 
 def _orthonormalize(R: np.ndarray) -> np.ndarray:
     """Nearest rotation to an almost-orthonormal R (one Gram-Schmidt pass)."""
-    x = R[:, 0] / math.sqrt(R[0, 0] ** 2 + R[1, 0] ** 2 + R[2, 0] ** 2)
-    y = R[:, 1] - (x @ R[:, 1]) * x
-    y = y / math.sqrt(y @ y)
-    z = np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]])
-    return np.column_stack((x, y, z))
+    (a0, b0, _), (a1, b1, _), (a2, b2, _) = R.tolist()
+    n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    x0, x1, x2 = a0 / n, a1 / n, a2 / n
+    d = x0 * b0 + x1 * b1 + x2 * b2
+    y0, y1, y2 = b0 - d * x0, b1 - d * x1, b2 - d * x2
+    n = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    y0, y1, y2 = y0 / n, y1 / n, y2 / n
+    return np.array(
+        [
+            [x0, y0, x1 * y2 - x2 * y1],
+            [x1, y1, x2 * y0 - x0 * y2],
+            [x2, y2, x0 * y1 - x1 * y0],
+        ]
+    )
 
 
 def attitude_step(

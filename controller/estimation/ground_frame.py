@@ -14,6 +14,7 @@ trajectories can be drawn in one continuous frame.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -32,27 +33,29 @@ class GroundFrame:
     origin: np.ndarray
     yaw: float
 
+    @functools.cached_property
+    def _cs(self) -> tuple[float, float, list[float]]:
+        return math.cos(self.yaw), math.sin(self.yaw), [float(x) for x in self.origin]
+
     def rotation(self) -> np.ndarray:
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        c, s, _ = self._cs
         return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
     def to_local(self, p: np.ndarray) -> np.ndarray:
         """A point of the parent frame in this frame."""
-        d = np.asarray(p, dtype=float) - self.origin[: len(p)]
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        out = d.copy()
-        out[0] = c * d[0] + s * d[1]
-        out[1] = -s * d[0] + c * d[1]
-        return out
+        c, s, o = self._cs
+        dx, dy = float(p[0]) - o[0], float(p[1]) - o[1]
+        if len(p) == 2:
+            return np.array([c * dx + s * dy, -s * dx + c * dy])
+        return np.array([c * dx + s * dy, -s * dx + c * dy, float(p[2]) - o[2]])
 
     def vec_to_local(self, v: np.ndarray) -> np.ndarray:
         """A free vector (velocity, force, torque) of the parent frame in this frame."""
-        v = np.asarray(v, dtype=float)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        out = v.copy()
-        out[0] = c * v[0] + s * v[1]
-        out[1] = -s * v[0] + c * v[1]
-        return out
+        c, s, _ = self._cs
+        x, y = float(v[0]), float(v[1])
+        if len(v) == 2:
+            return np.array([c * x + s * y, -s * x + c * y])
+        return np.array([c * x + s * y, -s * x + c * y, float(v[2])])
 
     def to_parent(self, p: np.ndarray) -> np.ndarray:
         """A point of this frame in the parent frame."""

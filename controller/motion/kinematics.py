@@ -230,11 +230,13 @@ class Kinematics:
         Rw = Rb.T @ target.rot_c  # = Rz(yaw) Ry(pitch) Rx(roll)
         pitch = math.atan2(-Rw[2, 0], math.hypot(Rw[2, 1], Rw[2, 2]))
         joints[WAIST] = (math.atan2(Rw[1, 0], Rw[0, 0]), pitch, math.atan2(Rw[2, 1], Rw[2, 2]))
-        lo, hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
+        if not hasattr(self, "_ik_lo"):
+            self._ik_lo, self._ik_hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
+            self._ik_lo_e, self._ik_hi_e = self._ik_lo - 1e-12, self._ik_hi + 1e-12
         sub = joints[IK_JOINTS]
-        clamped = bool(np.any(sub < lo - 1e-12) or np.any(sub > hi + 1e-12))
+        clamped = bool((sub < self._ik_lo_e).any() or (sub > self._ik_hi_e).any())
         if clamped:
-            joints[IK_JOINTS] = np.clip(sub, lo, hi)
+            joints[IK_JOINTS] = np.clip(sub, self._ik_lo, self._ik_hi)
         return joints, clamped or out_of_reach
 
     def ik_numeric(

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.posture_force.damping import damping_step
+from controller.posture_force.damping import damping_step_scalar
 from liptrack.maths.rotations import rpy
 
 
@@ -76,8 +76,10 @@ def foot_torque_step(
         (state.l, tau_ref_l, tau_meas_l, params.d_l, (tc, tc) if tc and standing[1] else params.t_l),
     ):
         # floor-torque convention of the paper: negate the reaction torques
-        new = damping_step(np.asarray(st), -np.asarray(tr[:2]), -np.asarray(tm[:2]), np.asarray(D), np.asarray(T), dt)
-        out.append((float(np.clip(new[0], -lim, lim)), float(np.clip(new[1], -lim, lim))))
+        a = [
+            damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)
+        ]
+        out.append((min(lim, max(-lim, a[0])), min(lim, max(-lim, a[1]))))
     return FootTorqueState(r=out[0], l=out[1])
 
 

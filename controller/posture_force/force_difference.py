@@ -54,7 +54,7 @@ def force_difference_step(
     else:
         ref = meas = 0.0
     z = damping_step_scalar(z_ctrl, ref, meas, params.d, params.t, dt)
-    return float(np.clip(z, -params.limit_m, params.limit_m))
+    return min(params.limit_m, max(-params.limit_m, float(z)))
 
 
 def ankle_heights(p_rz_ref: float, p_lz_ref: float, z_ctrl: float) -> tuple[float, float]:

@@ -249,8 +249,10 @@ def main(
 
     from liptrack.lab.run import default_record_path
     from liptrack.net import open_session
+    from liptrack.realtime import background
     from simrobot import constants as C
 
+    background(cfg.recorder.nice)  # never take the ticks' CPU
     stop = stop or threading.Event()
     path = Path(out) if out else default_record_path(cfg.recorder.folder)
     keys = wire.Keys(cfg.network.robot)
