@@ -142,7 +142,7 @@ class Emulator:
         self.torque_bias = np.asarray(n.torque_bias_nm)
         self.step_time_total = 0.0
         self.warnings_since_reset = 0
-        self._warn_seen = np.array([w.number for w in d.warning])
+        self._warn_seen = d.warning.number.copy()
         if self.realistic:
             rc = self.cfg.realistic
             self.rng_plant = np.random.default_rng([seed, 11])
@@ -152,8 +152,15 @@ class Emulator:
             sc = rc.sensors
             self.pipe_imu = P.SensorPipe(6, h, sc.imu_bandwidth_hz, sc.imu_latency_s)
             self.pipe_ft = P.SensorPipe(12, h, sc.ft_bandwidth_hz, sc.ft_latency_s)
-            self._raw_imu = np.empty(6)
-            self._raw_ft = np.empty(12)
+            # one fancy index gathers the raw readings of a physics step
+            def idx(sl: slice) -> list[int]:
+                return list(range(sl.start, sl.stop))
+
+            self._imu_idx = np.array(idx(self.s_gyro) + idx(self.s_accel))
+            ft: list[int] = []
+            for side in C.SIDES:
+                ft += idx(self.s_force[side]) + idx(self.s_torque[side])
+            self._ft_idx = np.array(ft)
             self._sample_sensors()
             self.q_prev: np.ndarray | None = None
         for p in self.cfg.pushes:
@@ -191,13 +198,8 @@ class Emulator:
     def _sample_sensors(self) -> None:
         """Realistic plant: feed this physics step's raw IMU and F/T readings to their pipes."""
         sd = self.data.sensordata
-        self._raw_imu[:3] = sd[self.s_gyro]
-        self._raw_imu[3:] = sd[self.s_accel]
-        for i, s in enumerate(C.SIDES):
-            self._raw_ft[6 * i : 6 * i + 3] = sd[self.s_force[s]]
-            self._raw_ft[6 * i + 3 : 6 * i + 6] = sd[self.s_torque[s]]
-        self.pipe_imu.sample(self._raw_imu)
-        self.pipe_ft.sample(self._raw_ft)
+        self.pipe_imu.sample(sd[self._imu_idx])
+        self.pipe_ft.sample(sd[self._ft_idx])
 
     def step(self) -> None:
         """Advance one control tick. Raises PhysicsError on a MuJoCo instability."""
@@ -226,7 +228,7 @@ class Emulator:
             self.pushes = [p for p in self.pushes if p.t_end > tend + 1e-9]
         self.step_time_total += time.perf_counter() - t0
         self.tick += 1
-        warn = np.array([w.number for w in d.warning])
+        warn = d.warning.number.copy()
         new = warn - self._warn_seen
         if new.any():
             self._warn_seen = warn

@@ -61,9 +61,14 @@ def torque_speed_range(
     (braking) the full ``tau_max`` is available. So ``|dq|`` cannot exceed
     ``omega0`` under the motor's own power.
     """
-    frac = np.clip(1.0 - np.abs(dq) / omega0, 0.0, 1.0)
-    np.multiply(tau_max, np.where(dq > 0.0, frac, 1.0), out=out_hi)
-    np.multiply(-tau_max, np.where(dq < 0.0, frac, 1.0), out=out_lo)
+    # the available fraction falls with speed; it applies to the side of the motion only
+    frac = 1.0 - np.abs(dq) / omega0
+    np.maximum(frac, 0.0, out=frac)
+    pos = dq > 0.0
+    np.multiply(tau_max, np.where(pos, frac, 1.0), out=out_hi)
+    np.multiply(tau_max, np.where(pos, 1.0, frac), out=out_lo)
+    np.negative(out_lo, out=out_lo)
+    # dq == 0: full torque both ways (frac is 1 there)
 
 
 def no_load_speeds(joint_names: tuple[str, ...], cfg: ActuatorModelConfig) -> np.ndarray:
@@ -200,6 +205,7 @@ class SensorPipe:
         self.lag = int(round(latency_s / step_s))
         self.y = np.zeros(dim)
         self._ring = np.zeros((self.lag + 1, dim))
+        self._n = self.lag + 1
         self._i = 0
         self._primed = False
 
@@ -211,9 +217,13 @@ class SensorPipe:
     def sample(self, x: np.ndarray) -> None:
         if not self._primed:
             self.reset(x)
-        self.y += self.a * (x - self.y)
-        self._i = (self._i + 1) % len(self._ring)
-        self._ring[self._i] = self.y
+        y = self.y
+        if self.a == 1.0:
+            y[:] = x
+        else:
+            y += self.a * (x - y)
+        self._i = self._i + 1 if self._i + 1 < self._n else 0
+        self._ring[self._i] = y
 
     def read(self) -> np.ndarray:
         return self._ring[(self._i - self.lag) % len(self._ring)].copy()
