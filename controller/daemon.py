@@ -679,9 +679,12 @@ class ControllerService:
             if realtime and latency > dt:
                 self.counters["late_ticks"] += 1
             if self.c.telemetry and "zmp_ref" in core.stab.log:
+                # after the command: off the tick's critical path, and in this
+                # thread, so no other Python thread competes for the GIL during
+                # the next tick (a helper thread encoding it did, in lockstep)
                 try:
-                    self.tele_q.put_nowait(core.telemetry(s, compute, latency, dict(self.counters)))
-                except queue.Full:
+                    self.pub_tele.put(wire.encode(core.telemetry(s, compute, latency, dict(self.counters))))
+                except Exception:  # a closed session at shutdown
                     self.tele_dropped += 1
             while core.started:
                 self.tele_q.put(core.started.pop(0))  # rare: may wait for a slot
@@ -712,8 +715,13 @@ def main(cfg: Config, stop: threading.Event | None = None, kin: Kinematics | Non
 
     Raises :class:`~liptrack.config.ConfigError` if the configured gains do not
     give a stable closed loop (eq. 27)."""
+    import sys
+
     check_config(cfg.controller)
     stop = stop or threading.Event()
+    # a Zenoh callback waiting for the GIL waits at most this long (the default
+    # 5 ms switch interval can delay the sensors by a whole tick)
+    sys.setswitchinterval(0.0005)
     with open_session(cfg.network) as session:
         svc = ControllerService(cfg, session, kin)
         log.info("controller up: robot %s, mode %s, keys %s", cfg.network.robot, cfg.controller.mode, svc.keys.ns)

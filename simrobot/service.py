@@ -136,8 +136,16 @@ class SimService:
         self.pub_events.put(wire.encode(ev))
 
     def publish_sensors(self) -> None:
-        self._prepare_sensors()
-        self._publish_prepared()
+        """Lockstep: the sensors first (the controller is waiting for them), then the truth."""
+        self._sensor_bytes = wire.encode(self.emu.sensors())
+        if self.link is not None:
+            self.link.send(self._sensor_bytes)
+        else:
+            self.pub_sensors.put(self._sensor_bytes)
+        self.sensors_sent += 1
+        if self.scfg.publish_truth:
+            self._truth_bytes = wire.encode(self.emu.truth())
+            self.pub_truth.put(self._truth_bytes)
 
     def maybe_status(self, force: bool = False) -> None:
         now = time.monotonic()
@@ -384,7 +392,12 @@ class SimService:
 
 def main(cfg: Config, stop: threading.Event | None = None) -> int:
     """Run the emulator until ``stop`` is set. Returns a process exit code."""
+    import sys
+
     stop = stop or threading.Event()
+    # a Zenoh callback waiting for the GIL waits at most this long (the default
+    # 5 ms switch interval delays a command by up to a whole tick)
+    sys.setswitchinterval(0.0005)
     with open_session(cfg.network) as session:
         svc = SimService(cfg, session)
         log.info(
