@@ -144,6 +144,7 @@ class Dashboard:
             "Robot", (self.robot,), initial_value=self.robot, hint="robots seen on the Zenoh network (liptrack/<robot>)"
         )
         self.gui_status = g.add_markdown("connecting...")
+        self.gui_follow = g.add_checkbox("Camera follows the robot", initial_value=True)
         tabs = g.add_tab_group()
         with tabs.add_tab("Live"):
             with g.add_folder("Actions"):
@@ -502,7 +503,7 @@ class Dashboard:
             self.session.declare_subscriber(k.sensors, on(wire.Sensors, set_("sensors"))),
             self.session.declare_subscriber(k.truth, on(wire.Truth, set_("truth"))),
             self.session.declare_subscriber(k.telemetry, on(wire.Telemetry, live.on_tele)),
-            self.session.declare_subscriber(k.sim_status, on(wire.SimStatus, set_("sim_status"))),
+            self.session.declare_subscriber(k.sim_status, on(wire.SimStatus, self._on_sim_status)),
             self.session.declare_subscriber(k.events, on(wire.Event, live.events.append)),
             self.session.declare_subscriber(k.sim_events, on(wire.Event, live.events.append)),
             self.session.declare_subscriber(f"{k.ns}/recorder/events", on(wire.Event, live.events.append)),
@@ -554,6 +555,8 @@ class Dashboard:
                 sc = self.builder.build()
                 if sc is not None:
                     self.draw(sc, live.tele)
+                if self.gui_follow.value and live.truth is not None:
+                    self.follow_camera(live.truth.base_pos)
                 if now - last_plot > 0.25:
                     last_plot = now
                     with live.lock:
@@ -585,6 +588,23 @@ class Dashboard:
                 stop.wait(d)
             else:
                 next_t = time.perf_counter()
+
+    def _on_sim_status(self, st: wire.SimStatus) -> None:
+        live = self.live
+        with live.lock:
+            live.sim_status = st
+            live.health.update(st, time.monotonic())
+
+    def follow_camera(self, pos: list[float]) -> None:
+        """Keep every client's camera on the robot (the "follow" toggle): the
+        target moves with the pelvis, the camera keeps its offset."""
+        target = np.array([pos[0], pos[1], 0.8])
+        for client in self.server.get_clients().values():
+            cam = client.camera
+            offset = np.asarray(cam.position) - np.asarray(cam.look_at)
+            with client.atomic():
+                cam.look_at = tuple(target)
+                cam.position = tuple(target + offset)
 
     def _undeclare(self) -> None:
         """Undeclare this robot's subscribers and the liveliness token (a closed

@@ -101,6 +101,45 @@ class History:
         return (t, *[np.array(self.cols[p], dtype=float) for _l, p in series])
 
 
+class TickHealth:
+    """The 5 ms tick's health over the last few seconds, from the emulator's
+    status (about 10 Hz): the tick rate, the share of late ticks and the ticks
+    that ran without a command. Degraded (red) when the rate is off by more
+    than 5 %, more than 0.1 % of the ticks are late, or any ran without a
+    command in realtime."""
+
+    def __init__(self, window_s: float = 5.0) -> None:
+        self.window_s = window_s
+        self.samples: deque = deque()
+
+    def update(self, st: wire.SimStatus, now: float) -> None:
+        if self.samples and st.ticks_total < self.samples[-1][1]:
+            self.samples.clear()  # a restarted emulator
+        self.samples.append((now, st.ticks_total, st.late_commands, st.ticks_without_command, st.mode, st.dt))
+        while self.samples and now - self.samples[0][0] > self.window_s:
+            self.samples.popleft()
+
+    def summary(self) -> tuple[str, bool]:
+        """(text, degraded)."""
+        if len(self.samples) < 2:
+            return "tick health: (waiting for the emulator)", False
+        t0, n0, l0, w0, _, _ = self.samples[0]
+        t1, n1, l1, w1, mode, dt = self.samples[-1]
+        ticks = n1 - n0
+        rate = ticks / (t1 - t0) if t1 > t0 else 0.0
+        late = (l1 - l0) / ticks if ticks > 0 else 0.0
+        without = w1 - w0
+        if mode != "realtime":
+            return f"tick: lockstep, {rate:.0f} ticks/s", False
+        degraded = abs(rate * dt - 1.0) > 0.05 or late > 0.001 or without > 0
+        mark = "\U0001f534 DEGRADED" if degraded else "\U0001f7e2 ok"
+        return (
+            f"tick: {mark} · {rate:.0f} Hz · late {100 * late:.2f} % · without a command: {without} "
+            f"(last {self.window_s:.0f} s)",
+            degraded,
+        )
+
+
 @dataclass
 class Live:
     """The latest of everything, written by Zenoh callbacks, read by the UI loop."""
@@ -118,6 +157,7 @@ class Live:
     lock: threading.Lock = field(default_factory=threading.Lock)
     history: History = field(default_factory=History)
     recording: str | None = None
+    health: TickHealth = field(default_factory=TickHealth)
 
     def on_tele(self, m: wire.Telemetry) -> None:
         with self.lock:
@@ -149,9 +189,13 @@ def status_markdown(live: Live) -> str:
             f"compute: {te.compute_s * 1e3:.2f} ms · latency: {te.latency_s * 1e3:.2f} ms · "
             f"late: {te.late_ticks} · gaps: {te.sensor_gaps}"
         )
-    lines.append(f"tick rate: {live.tick_rate():.0f} Hz")
+    lines.append(f"tick rate: {live.tick_rate():.0f} Hz (telemetry seen here)")
     if ss:
-        lines.append(f"**Emulator:** {ss.state} ({ss.mode}, {ss.terrain}) · late commands: {ss.late_commands}")
+        lines.append(
+            f"**Emulator:** {ss.state} ({ss.mode}, {ss.plant}, {ss.terrain}) · late commands: {ss.late_commands}"
+        )
+    text, bad = live.health.summary()
+    lines.append(f"**{text}**" if bad else text)
     alive = ", ".join(f"{k}: {'up' if v else 'down'}" for k, v in sorted(live.alive.items()))
     lines.append(f"services: {alive or '-'}")
     lines.append(f"recording: {live.recording or '-'}")

@@ -152,6 +152,7 @@ class Emulator:
             sc = rc.sensors
             self.pipe_imu = P.SensorPipe(6, h, sc.imu_bandwidth_hz, sc.imu_latency_s)
             self.pipe_ft = P.SensorPipe(12, h, sc.ft_bandwidth_hz, sc.ft_latency_s)
+
             # one fancy index gathers the raw readings of a physics step
             def idx(sl: slice) -> list[int]:
                 return list(range(sl.start, sl.stop))

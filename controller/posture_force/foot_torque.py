@@ -76,9 +76,7 @@ def foot_torque_step(
         (state.l, tau_ref_l, tau_meas_l, params.d_l, (tc, tc) if tc and standing[1] else params.t_l),
     ):
         # floor-torque convention of the paper: negate the reaction torques
-        a = [
-            damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)
-        ]
+        a = [damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)]
         out.append((min(lim, max(-lim, a[0])), min(lim, max(-lim, a[1]))))
     return FootTorqueState(r=out[0], l=out[1])
 

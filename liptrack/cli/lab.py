@@ -171,6 +171,11 @@ def _bench_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seconds", type=float, default=10.0, help="length of each realtime run, s")
     p.add_argument("--short", action="store_true", help="a quick, rough run")
+    p.add_argument(
+        "--browser",
+        action="store_true",
+        help="also measure realtime with the dashboard open in headless Chromium (/usr/bin/chromium, Playwright)",
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_bench_run)
 
@@ -189,7 +194,7 @@ def _bench_run(args: argparse.Namespace) -> int:
         def progress(name: str, frac: float) -> None:
             prog.update(task, completed=frac, description=name)
 
-        figs = run_bench(args.seconds, args.short, progress)
+        figs = run_bench(args.seconds, args.short, progress, args.browser)
     if args.json:
         print(json.dumps(figs, default=float))
     else:

@@ -143,9 +143,50 @@ def lockstep_loop(steps: int = 4) -> dict[str, Any]:
     }
 
 
-def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashboard: bool = False) -> dict[str, Any]:
+CHROMIUM = "/usr/bin/chromium"
+
+
+def browser_available() -> str | None:
+    """None if a headless browser can be opened on the dashboard, else why not."""
+    import os
+
+    if not os.path.exists(CHROMIUM):
+        return f"no browser at {CHROMIUM} (Debian's chromium)"
+    try:
+        import playwright  # noqa: F401
+    except ImportError:
+        return "playwright is not installed"
+    return None
+
+
+class _Browser:
+    """Headless Chromium showing the dashboard while a realtime run is measured."""
+
+    def __init__(self, url: str) -> None:
+        from playwright.sync_api import sync_playwright
+
+        self._pw = sync_playwright().start()
+        self._b = self._pw.chromium.launch(
+            executable_path=CHROMIUM,
+            headless=True,
+            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update"],
+        )
+        self.page = self._b.new_page()
+        self.page.goto(url, timeout=60_000)
+
+    def close(self) -> None:
+        try:
+            self._b.close()
+        finally:
+            self._pw.stop()
+
+
+def realtime_run(
+    seconds: float = 10.0, with_recorder: bool = False, with_dashboard: bool = False, with_browser: bool = False
+) -> dict[str, Any]:
     """Sim and controller in realtime; a subscriber measures period jitter and
-    sensor-to-command latency."""
+    sensor-to-command latency; the emulator counts the ticks that ran without a
+    command. ``with_browser`` opens the dashboard in headless Chromium."""
     from liptrack.lab.run import _spawn, _wait_keys, free_port, stop_procs
     from liptrack.net import open_session
 
@@ -154,6 +195,7 @@ def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashbo
     keys = wire.Keys(robot)
     common = ["--robot", robot, "--endpoint", endpoint, "-q"]
     procs = []
+    browser: _Browser | None = None
     sens_t: dict[int, float] = {}
     cmd_t: dict[int, float] = {}
     lock = threading.Lock()
@@ -187,9 +229,14 @@ def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashbo
                 procs.append(spawn_recorder(robot, endpoint, str(Path(tmp) / "bench.mcap")))
             procs.append(_spawn(["simrobot", *common, "--mode", "realtime"], True))
             procs.append(_spawn(["controller", *common, "--mode", "realtime"], True))
+            port = free_port()
             if with_dashboard:
-                procs.append(_spawn(["dashboard", *common, "--port", str(free_port())], True))
+                procs.append(_spawn(["dashboard", *common, "--port", str(port)], True))
             _wait_keys(s, {keys.alive_sim, keys.alive_ctrl}, procs, 60.0, keys)
+            if with_dashboard:
+                _wait_keys(s, {keys.alive_dashboard}, procs, 60.0, keys)
+            if with_browser:
+                browser = _Browser(f"http://127.0.0.1:{port}")
             time.sleep(3.0)  # calibration and ramp
             with lock:
                 sens_t.clear()
@@ -198,6 +245,8 @@ def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashbo
             time.sleep(seconds)
             st1 = _sim_status(s, keys)
         finally:
+            if browser is not None:
+                browser.close()
             for sub in subs:
                 sub.undeclare()
             stop_procs(procs)
@@ -218,8 +267,79 @@ def realtime_run(seconds: float = 10.0, with_recorder: bool = False, with_dashbo
         "latency_p99_ms": _pct(lat, 99),
         "late_ticks": late,
         "late_fraction": (late / n_ticks) if late is not None and n_ticks else None,
+        "ticks_without_command": _diff(st0, st1, "ticks_without_command"),
+        "commands_applied": _diff(st0, st1, "commands_applied"),
+        "sensors_sent": _diff(st0, st1, "sensors_sent"),
+        "overruns": _diff(st0, st1, "overruns"),
         "recorder": with_recorder,
         "dashboard": with_dashboard,
+        "browser": with_browser,
+    }
+
+
+def _diff(a: Any, b: Any, name: str) -> int | None:
+    return int(getattr(b, name) - getattr(a, name)) if (a is not None and b is not None) else None
+
+
+ECHO = """
+import sys, zenoh
+from liptrack.config import NetworkConfig
+from liptrack.net import open_session
+robot, endpoint = sys.argv[1], sys.argv[2]
+with open_session(NetworkConfig(robot=robot, endpoint=endpoint), listen=False) as s:
+    pub = s.declare_publisher(f"liptrack/{robot}/bench/pong", express=True)
+    sub = s.declare_subscriber(f"liptrack/{robot}/bench/ping", lambda smp: pub.put(smp.payload.to_bytes()))
+    print("ready", flush=True)
+    sys.stdin.read()
+"""
+
+
+def zenoh_floor(n: int = 2000) -> dict[str, Any]:
+    """The floor under every tick: a Python-to-Python round trip over Zenoh on
+    loopback (a process echoing what it gets), p50 and p99."""
+    import subprocess
+    import sys
+
+    from liptrack.config import NetworkConfig
+    from liptrack.lab.run import free_port
+    from liptrack.net import open_session
+
+    robot = f"floor{int(time.time() * 1000) % 100000}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    got = threading.Event()
+    rtt: list[float] = []
+    with open_session(NetworkConfig(robot=robot, endpoint=endpoint)) as s:
+        echo = subprocess.Popen(
+            [sys.executable, "-c", ECHO, robot, endpoint], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
+        try:
+            assert echo.stdout is not None and echo.stdout.readline().startswith("ready")
+            sub = s.declare_subscriber(f"liptrack/{robot}/bench/pong", lambda _smp: got.set())
+            pub = s.declare_publisher(f"liptrack/{robot}/bench/ping", express=True)
+            payload = b"x" * 1200  # about a Sensors message
+            t_end = time.monotonic() + 10.0
+            while len(rtt) < 50 and time.monotonic() < t_end:  # until the echo's routes are up
+                got.clear()
+                pub.put(payload)
+                got.wait(0.1)
+                if got.is_set():
+                    rtt.append(0.0)
+            rtt.clear()
+            for _ in range(n):
+                got.clear()
+                t0 = time.perf_counter()
+                pub.put(payload)
+                if got.wait(0.5):
+                    rtt.append(time.perf_counter() - t0)
+            sub.undeclare()
+        finally:
+            if echo.stdin is not None:
+                echo.stdin.close()
+            echo.wait(timeout=10)
+    return {
+        "round_trip_p50_ms": _pct(rtt, 50) * 1e3,
+        "round_trip_p99_ms": _pct(rtt, 99) * 1e3,
+        "round_trips": len(rtt),
     }
 
 
@@ -230,7 +350,9 @@ def _sim_status(s: Any, keys: wire.Keys) -> wire.SimStatus | None:
     return None
 
 
-def run_bench(seconds: float = 10.0, short: bool = False, progress: Any = None) -> dict[str, Any]:
+def run_bench(
+    seconds: float = 10.0, short: bool = False, progress: Any = None, browser: bool = False
+) -> dict[str, Any]:
     def step(name: str, frac: float) -> None:
         if progress:
             progress(name, frac)
@@ -246,8 +368,17 @@ def run_bench(seconds: float = 10.0, short: bool = False, progress: Any = None) 
     out["lockstep"]["ratio_to_mujoco_alone"] = out["lockstep"]["ticks_per_s"] / mj
     step("realtime", 0.6)
     out["realtime"] = realtime_run(2.0 if short else seconds)
-    step("realtime + recorder + dashboard", 0.8)
+    step("realtime + recorder + dashboard", 0.75)
     out["realtime_with_recorder_dashboard"] = realtime_run(2.0 if short else seconds, True, True)
+    if browser:
+        why = browser_available()
+        if why:
+            out["realtime_with_recorder_dashboard_browser"] = {"skipped": why}
+        else:
+            step("realtime + recorder + dashboard + browser", 0.85)
+            out["realtime_with_recorder_dashboard_browser"] = realtime_run(2.0 if short else seconds, True, True, True)
+    step("zenoh floor", 0.95)
+    out["zenoh_floor"] = zenoh_floor(300 if short else 2000)
     step("done", 1.0)
     out["units"] = {"*_ms": "milliseconds", "*_per_s": "per second", "realtime_factor": "robot s / wall s"}
     return out

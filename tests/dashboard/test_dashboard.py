@@ -230,3 +230,35 @@ def _decode_png(data: bytes) -> np.ndarray:
     import matplotlib.image as mpimg
 
     return mpimg.imread(io.BytesIO(data), format="png")
+
+
+def test_tick_health_turns_red_when_the_tick_degrades():
+    from wire_samples import sample
+
+    from dashboard.state import TickHealth
+
+    def st(ticks: int, late: int, without: int, mode: str = "realtime"):
+        m = sample(wire.SimStatus)
+        m.ticks_total, m.late_commands, m.ticks_without_command, m.mode, m.dt = ticks, late, without, mode, 0.005
+        return m
+
+    h = TickHealth(window_s=5.0)
+    assert "waiting" in h.summary()[0]
+    for i in range(11):  # 2 s at 200 Hz, nothing late
+        h.update(st(40 * i, 0, 0), 0.2 * i)
+    text, bad = h.summary()
+    assert not bad and "200 Hz" in text and "late 0.00 %" in text
+    h.update(st(40 * 11, 3, 0), 2.2)  # 3 late ticks in 2.2 s: 0.7 %
+    assert h.summary()[1] is True
+    h2 = TickHealth()
+    for i in range(11):  # ticking at 150 Hz: too slow
+        h2.update(st(30 * i, 0, 0), 0.2 * i)
+    assert h2.summary()[1] is True
+    h3 = TickHealth()
+    for i in range(11):
+        h3.update(st(40 * i, 0, i // 5), 0.2 * i)  # a tick ran without a command
+    assert h3.summary()[1] is True
+    h4 = TickHealth()
+    for i in range(11):
+        h4.update(st(100 * i, 0, 0, "lockstep"), 0.2 * i)
+    assert h4.summary() == ("tick: lockstep, 500 ticks/s", False)

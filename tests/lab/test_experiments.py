@@ -100,8 +100,9 @@ def test_bench_short_is_well_formed():
         "controller_compute": ["total_p50_ms", "total_p99_ms", "estimation_p99_ms", "ik_p99_ms", "budget_ms"],
         "emulator": ["emulator_tick_p50_ms", "mujoco_alone_per_tick_ms"],
         "lockstep": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
-        "realtime": ["jitter_p99_ms", "latency_p50_ms", "latency_p99_ms", "late_ticks"],
-        "realtime_with_recorder_dashboard": ["jitter_p99_ms", "late_ticks"],
+        "realtime": ["jitter_p99_ms", "latency_p50_ms", "latency_p99_ms", "late_ticks", "ticks_without_command"],
+        "realtime_with_recorder_dashboard": ["jitter_p99_ms", "late_ticks", "ticks_without_command"],
+        "zenoh_floor": ["round_trip_p50_ms", "round_trip_p99_ms"],
     }.items():
         for k in keys:
             v = b[section][k]

@@ -1,0 +1,90 @@
+"""Realtime scheduling where the OS permits it (issue 18): without permission
+the tick falls back with one warning, never a crash."""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+from helpers import Collector, Net, client, require, services, spawn
+
+from liptrack import realtime, wire
+
+
+def test_refused_permissions_are_warnings(monkeypatch, caplog):
+    def refuse(*_a, **_k):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(os, "sched_setaffinity", refuse)
+    with caplog.at_level(logging.WARNING, logger="realtime"):
+        rep = realtime.tick_thread(80, 1, lock_memory=False)
+    assert rep.granted == [] and any("SCHED_FIFO" in r for r in rep.refused)
+    assert any("refused" in r.message for r in caplog.records)
+    # asking for nothing asks nothing
+    assert realtime.tick_thread(0, None, False).refused == []
+
+
+def test_gc_pause_collects_in_idle_time():
+    import gc
+
+    p = realtime.GcPause(threshold=10)
+    try:
+        assert not gc.isenabled()
+        junk = [[i] for i in range(100)]  # allocations pending
+        del junk
+        before = p.collections
+        p.idle()
+        assert p.collections == before + 1
+    finally:
+        p.close()
+    assert gc.isenabled()
+
+
+@pytest.mark.integration
+def test_controller_without_root_warns_and_ticks(tmp_path):
+    """The controller started as an unprivileged user (setpriv, user nobody) in
+    realtime: its SCHED_FIFO and mlockall requests are refused, it says so once,
+    and it calibrates and stands as usual."""
+    require(None if (shutil.which("setpriv") and os.geteuid() == 0) else "needs root and setpriv to drop to nobody")
+    import tempfile
+
+    home = tempfile.mkdtemp(prefix="liptrack-nobody-")  # pytest's tmp_path is private to root
+    os.chmod(home, 0o777)
+    net = Net()
+    env = dict(os.environ, LIPTRACK_CACHE=home, PYTHONUNBUFFERED="1", HOME=home)
+    with client(net) as s:
+        sim = spawn(["simrobot", *net.args, "--mode", "realtime"])
+        ctrl = subprocess.Popen(
+            [
+                "setpriv",
+                "--reuid=65534",
+                "--regid=65534",
+                "--clear-groups",
+                sys.executable,
+                "-m",
+                "controller",
+                *net.args,
+                "--mode",
+                "realtime",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            cwd=home,
+        )
+        with services(sim, ctrl):
+            tele = Collector(s, net.keys.telemetry, wire.Telemetry)
+            tele.wait(lambda m: m.state == "standing", timeout=90)
+            assert ctrl.poll() is None
+        err = ctrl.stderr.read() if ctrl.stderr else ""
+    assert "SCHED_FIFO (no permission" in err and "the tick runs without it" in err, err[-2000:]
+    assert err.count("SCHED_FIFO (no permission") == 1  # once
+    assert "Traceback" not in err
+    shutil.rmtree(home, ignore_errors=True)
