@@ -262,7 +262,7 @@ class SimConfig:
     substeps: int = 5
     """Physics steps per tick (timestep = dt / substeps)."""
     terrain: str = "flat"
-    """``flat``, ``slope:DEG`` (uphill along +x) or ``rough:AMPLITUDE_M:SEED``."""
+    """``flat``, ``slope:DEG`` (uphill along +x), ``cross:DEG`` (rising to the left) or ``rough:AMPLITUDE_M:SEED``."""
     slope_start_m: float = 0.6
     """Where a slope starts along +x, m (the robot starts at x = 0)."""
     seed: int = 0

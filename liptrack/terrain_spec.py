@@ -4,6 +4,9 @@ emulator's control queryable, shared by every process (pure, stdlib only).
 * ``flat``: the floor plane z = 0.
 * ``slope:DEG``: flat up to ``slope_start_m`` along +x, then uphill along +x at
   DEG degrees (negative = downhill), as the paper's 3 degree pavement (Fig. 18).
+* ``cross:DEG``: flat up to ``slope_start_m`` along +x, then a sideways slope:
+  the ground rises towards +y (the robot's left) at DEG degrees (negative:
+  towards its right); along +x it stays level.
 * ``rough:AMPLITUDE_M:SEED``: pavement: square tiles of random height and small
   random tilt, peak to peak at most AMPLITUDE_M (e.g. 0.01), reproducible by
   SEED.
@@ -19,7 +22,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Terrain:
-    kind: str  # "flat", "slope", "rough"
+    kind: str  # "flat", "slope", "cross", "rough"
     slope_deg: float = 0.0
     amplitude_m: float = 0.0
     seed: int = 0
@@ -28,8 +31,8 @@ class Terrain:
     def spec(self) -> str:
         if self.kind == "flat":
             return "flat"
-        if self.kind == "slope":
-            return f"slope:{self.slope_deg:g}"
+        if self.kind in ("slope", "cross"):
+            return f"{self.kind}:{self.slope_deg:g}"
         return f"rough:{self.amplitude_m:g}:{self.seed}"
 
 
@@ -42,11 +45,11 @@ def parse_terrain(spec: str) -> Terrain:
     try:
         if kind == "flat" and len(parts) == 1:
             return Terrain("flat")
-        if kind == "slope" and len(parts) == 2:
+        if kind in ("slope", "cross") and len(parts) == 2:
             deg = float(parts[1])
             if not math.isfinite(deg) or abs(deg) > 20.0:
-                raise ValueError("slope must be within +-20 degrees")
-            return Terrain("slope", slope_deg=deg)
+                raise ValueError(f"{kind} must be within +-20 degrees")
+            return Terrain(kind, slope_deg=deg)
         if kind == "rough" and len(parts) == 3:
             amp = float(parts[1])
             seed = int(parts[2])
@@ -57,4 +60,8 @@ def parse_terrain(spec: str) -> Terrain:
         if "must" in str(e):
             raise ValueError(f"{spec!r}: {e}") from None
         raise ValueError(f"{spec!r}: bad number ({e})") from None
-    raise ValueError(f"{spec!r}: expected flat, slope:DEG or rough:AMPLITUDE_M:SEED")
+    raise ValueError(f"{spec!r}: {ACCEPTED}")
+
+
+ACCEPTED = "expected flat, slope:DEG, cross:DEG or rough:AMPLITUDE_M:SEED (e.g. slope:3, cross:-5, rough:0.01:7)"
+"""The accepted forms, as every error names them."""

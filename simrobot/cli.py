@@ -18,7 +18,7 @@ def _sim_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_common(p)
     p.add_argument("--mode", choices=["lockstep", "realtime"], help="tick mode (default from config: lockstep)")
-    p.add_argument("--terrain", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
+    p.add_argument("--terrain", help="flat | slope:DEG | cross:DEG | rough:AMPLITUDE_M:SEED")
     p.add_argument("--seed", type=int, help="seed of the sensor noise and of the realistic plant's errors")
     p.add_argument(
         "--plant",

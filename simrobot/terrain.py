@@ -5,6 +5,7 @@ The spec strings are parsed by :mod:`liptrack.terrain_spec`:
 * ``flat``: the floor plane z = 0.
 * ``slope:DEG``: flat up to ``slope_start_m`` along +x, then uphill along +x at
   DEG degrees (negative = downhill), as the paper's 3 degree pavement (Fig. 18).
+* ``cross:DEG``: a sideways slope (rising towards +y) beyond ``slope_start_m``.
 * ``rough:AMPLITUDE_M:SEED``: pavement: square tiles of random height and small
   random tilt, peak to peak at most AMPLITUDE_M (e.g. 0.01), reproducible by
   SEED; level tiles around the start so the robot starts on level ground.
@@ -115,6 +116,23 @@ def boxes(terrain: Terrain, slope_start_m: float = 0.6) -> list[Box]:
         cz = L * math.sin(th) - depth * math.cos(th)
         out.append(Box("terrain_slope", (cx, 0.0, cz), (L, y_half, depth), pitch=-th))
         return out
+    if terrain.kind == "cross":
+        th = math.radians(terrain.slope_deg)
+        x0, x1 = GROUND_X
+        y_half = (GROUND_Y[1] - GROUND_Y[0]) / 2
+        flat_len = (slope_start_m - x0) / 2
+        out = [Box(FLOOR_GEOM, (x0 + flat_len, 0.0, -depth), (flat_len, y_half, depth))]
+        L = (x1 - slope_start_m) / 2
+        # top surface through the line y = 0, z = 0, rising towards +y at th
+        out.append(
+            Box(
+                "terrain_cross",
+                (slope_start_m + L, depth * math.sin(th), -depth * math.cos(th)),
+                (L, y_half / math.cos(th), depth),
+                roll=th,
+            )
+        )
+        return out
     if terrain.kind == "rough":
         out = []
         half = TILE / 2
@@ -138,6 +156,8 @@ def height_map(terrain: Terrain, slope_start_m: float = 0.6) -> np.ndarray:
         return np.zeros_like(X)
     if terrain.kind == "slope":
         return np.maximum(X - slope_start_m, 0.0) * math.tan(math.radians(terrain.slope_deg))
+    if terrain.kind == "cross":
+        return np.where(X >= slope_start_m, Y * math.tan(math.radians(terrain.slope_deg)), 0.0)
     return _tile_heights(terrain, X, Y)
 
 
@@ -165,4 +185,6 @@ def height_at(terrain: Terrain, x: float, y: float, slope_start_m: float = 0.6) 
         return 0.0
     if terrain.kind == "slope":
         return max(x - slope_start_m, 0.0) * math.tan(math.radians(terrain.slope_deg))
+    if terrain.kind == "cross":
+        return y * math.tan(math.radians(terrain.slope_deg)) if x >= slope_start_m else 0.0
     return float(_tile_heights(terrain, np.array(x, dtype=float), np.array(y, dtype=float)))

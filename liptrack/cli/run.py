@@ -17,7 +17,7 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scenario", default="walk", choices=["stand", "walk", "turn", "pavement"])
     p.add_argument("--stabilizer", choices=["on", "off"], default="on")
-    p.add_argument("--terrain", default="flat", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
+    p.add_argument("--terrain", default="flat", help="flat | slope:DEG | cross:DEG | rough:AMPLITUDE_M:SEED")
     p.add_argument(
         "--push",
         action="append",
@@ -122,7 +122,7 @@ def _up_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", metavar="FILE.mcap", help="session file (default sessions/<time>.mcap)")
     p.add_argument("--no-record", action="store_true")
     p.add_argument("--no-dashboard", action="store_true")
-    p.add_argument("--terrain", help="flat | slope:DEG | rough:AMPLITUDE_M:SEED")
+    p.add_argument("--terrain", help="flat | slope:DEG | cross:DEG | rough:AMPLITUDE_M:SEED")
     p.set_defaults(func=_up_run)
 
 

@@ -34,6 +34,51 @@ def test_parse():
             parse_terrain(bad)
 
 
+@settings(max_examples=200, deadline=None)
+@given(deg=st.floats(-20.0, 20.0, allow_nan=False), kind=st.sampled_from(["slope", "cross"]))
+def test_parser_accepts_the_documented_slopes(deg, kind):
+    """slope:DEG and cross:DEG within +-20 degrees parse, and round-trip by their spec."""
+    t = parse_terrain(f"{kind}:{deg!r}")
+    assert t.kind == kind and t.slope_deg == deg
+    assert parse_terrain(t.spec).slope_deg == pytest.approx(deg, rel=1e-5, abs=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(amp=st.floats(0.0, 0.05, allow_nan=False), seed=st.integers(-(2**31), 2**31))
+def test_parser_accepts_the_documented_pavement(amp, seed):
+    t = parse_terrain(f"rough:{amp!r}:{seed}")
+    assert t.kind == "rough" and t.amplitude_m == amp and t.seed == seed
+
+
+@settings(max_examples=300, deadline=None)
+@given(text=st.text(max_size=20))
+def test_parser_refuses_the_rest_naming_the_accepted_forms(text):
+    ok = text.strip() == "flat"
+    parts = text.strip().split(":")
+    try:
+        if parts[0] in ("slope", "cross") and len(parts) == 2:
+            ok = math.isfinite(float(parts[1])) and abs(float(parts[1])) <= 20.0
+        elif parts[0] == "rough" and len(parts) == 3:
+            ok = 0.0 <= float(parts[1]) <= 0.05 and str(int(parts[2])) is not None
+    except ValueError:
+        ok = False
+    if ok:
+        parse_terrain(text)
+        return
+    with pytest.raises(ValueError) as e:
+        parse_terrain(text)
+    msg = str(e.value)
+    assert "must be" in msg or "bad number" in msg or "flat, slope:DEG, cross:DEG or rough:AMPLITUDE_M:SEED" in msg
+
+
+def test_cross_slope_rises_to_the_left_beyond_its_start():
+    t = parse_terrain("cross:5")
+    assert height_at(t, 0.3, 0.5) == 0.0  # the level start
+    assert height_at(t, 2.0, 0.1) == pytest.approx(0.1 * math.tan(math.radians(5)))
+    assert height_at(t, 2.0, -0.1) < 0 < height_at(t, 2.0, 0.1)
+    assert height_at(t, 1.0, 0.1) == height_at(t, 3.0, 0.1)  # level along the walk
+
+
 def test_slope_rises_along_x():
     h = height_map(parse_terrain("slope:3"), slope_start_m=1.0)
     xs, ys = grid()
@@ -61,7 +106,7 @@ def test_rough_amplitude_and_flat_start(amp, seed):
     assert np.array_equal(full, height_map(parse_terrain(f"rough:{amp}:{seed}")))
 
 
-@pytest.mark.parametrize("spec", ["slope:3", "rough:0.01:1"])
+@pytest.mark.parametrize("spec", ["slope:3", "cross:5", "cross:-4", "rough:0.01:1"])
 def test_terrain_model_matches_height_map(spec):
     """Drop a probe on the MuJoCo height field: it meets the ground at the mapped height."""
     t = parse_terrain(spec)
