@@ -18,12 +18,20 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         description="Run an experiment of the paper in lockstep (emulator and controller processes), "
         "record its sessions under DIR/sessions, write DIR/NAME.json and PNG plots.",
     )
-    p.add_argument("name", choices=["step-response", "walk", "turn", "pavement", "push-sweep", "robustness", "all"])
+    p.add_argument(
+        "name", choices=["step-response", "walk", "turn", "pavement", "push-sweep", "robustness", "terrain", "all"]
+    )
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--seed", type=int, default=0)
     add_batch(p)
-    p.add_argument("--seeds", type=int, default=10, metavar="N", help="robustness: seeds SEED .. SEED+N-1 (default 10)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=10,
+        metavar="N",
+        help="robustness, terrain: seeds SEED .. SEED+N-1 (default 10; terrain at most 10)",
+    )
     p.add_argument(
         "--plants",
         default="realistic",
@@ -130,7 +138,7 @@ def _trial_pool(args: argparse.Namespace) -> Iterator[Any]:
     """A Ray pool for the experiments that run batches, else None."""
     if args.workers is not None and args.workers < 1:
         raise ValueError("--workers must be >= 1")
-    if args.name not in ("push-sweep", "robustness", "all"):
+    if args.name not in ("push-sweep", "robustness", "terrain", "all"):
         yield None
         return
     from liptrack.lab.batch import RayPool

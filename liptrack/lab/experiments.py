@@ -25,7 +25,7 @@ from liptrack import wire
 from liptrack.lab.batch import Pool, RayPool
 from liptrack.lab.run import RunOptions, RunResult, run_scenario
 
-EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep", "robustness")
+EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep", "robustness", "terrain")
 DT = 0.005
 MASS = 43.0
 Z_C = 0.87
@@ -543,33 +543,98 @@ def pavement(
 
 
 # ----------------------------------------------------------------- push-sweep
-PUSH_DIRS = {"forward": (1.0, 0.0), "backward": (-1.0, 0.0), "sideways": (0.0, 1.0)}
+PUSH_DIRS = {
+    "forward": (1.0, 0.0),
+    "backward": (-1.0, 0.0),
+    "left": (0.0, 1.0),
+    "right": (0.0, -1.0),
+    "sideways": (0.0, 1.0),  # = left (earlier sweeps)
+}
 PUSH_DURATION = 0.1
-WALK_PUSH_PHASE = "middle of the second single support (left foot in support)"
+WALK_STEPS = 4
+PHASES: dict[str, tuple[float, str]] = {
+    "walking": (1.0 + 1.1 + 0.5 * 0.88, "middle of the second single support (right foot in support)"),
+    "walking-double": (1.0 + 0.88 + 0.11, "middle of the first double support"),
+    "walking-early": (1.0 + 1.1 + 0.25 * 0.88, "early in the second single support (a quarter in)"),
+    "walking-late": (1.0 + 1.1 + 0.75 * 0.88, "late in the second single support (three quarters in)"),
+}
+"""Walking conditions: (push time from the pattern's start in s, description),
+on the 4-step walk (0.265 m, 1.1 s, 20 % double support)."""
+WALK_PUSH_PHASE = PHASES["walking"][1]
+STAND_PUSH_AT = 0.5
 
 
-def ankle_limit(direction: str) -> float:
-    """Impulse (N s) that puts the capture point on the sole's edge (LIPM, ankle
-    strategy), from double-support standing: I = M omega d, d the distance from
-    the CoM's ground projection to the edge of the support polygon."""
-    d = {"forward": 0.13 - 0.015, "backward": 0.09 + 0.015, "sideways": 0.08 + 0.055}[direction]
-    return MASS * omega(Z_C) * d
+def ankle_limit(direction: str, condition: str = "standing") -> float:
+    """Impulse (N s) that puts the capture point on the edge of the support
+    polygon (LIPM, ankle strategy): an impulse I moves the capture point by
+    I / (M omega), so the limit is M omega d, d the distance from the
+    pattern's capture point at the push to the polygon's edge in the push's
+    direction (the feet the pattern stands on then)."""
+    from controller.motion.pattern_io import builtin_cached
+
+    kin = _kin()
+    if condition == "standing":
+        pat = builtin_cached("stand", kin, duration_s=1.0)
+        k = 0
+    else:
+        pat = builtin_cached("walk", kin, steps=WALK_STEPS)
+        k = int(round(PHASES[condition][0] / pat.dt))
+    return MASS * omega(Z_C) * _edge_distance(pat, k, PUSH_DIRS[direction])
+
+
+_KIN: Any = None
+
+
+def _kin() -> Any:
+    global _KIN
+    if _KIN is None:
+        from controller.motion.kinematics import Kinematics
+
+        _KIN = Kinematics()
+    return _KIN
+
+
+def _edge_distance(pat: Any, k: int, d: tuple[float, float]) -> float:
+    """Distance (m) from the pattern's capture point at sample ``k`` to the edge
+    of its support polygon along ``d`` (0 if the capture point is outside)."""
+    from controller.motion.pattern import SUPPORT_NAMES
+    from liptrack.maths.geometry import contains, convex_hull_pts, rectangle_pts
+    from liptrack.maths.rotations import quat_to_matrix, yaw_of
+    from simrobot.constants import SOLE_X_RANGE, SOLE_Y_RANGE
+
+    sup = SUPPORT_NAMES[int(pat.support[k])]
+    pts: list[tuple[float, float]] = []
+    for side, p, q in (("right", pat.p_r[k], pat.quat_r[k]), ("left", pat.p_l[k], pat.quat_l[k])):
+        if sup in ("double", side):
+            pts += rectangle_pts(p[0], p[1], yaw_of(quat_to_matrix(q)), SOLE_X_RANGE, SOLE_Y_RANGE)
+    hull = np.array(convex_hull_pts(pts))
+    w = omega(Z_C)
+    cp = np.asarray(pat.com[k][:2]) + np.asarray(pat.com_vel[k][:2]) / w
+    if not contains(hull, cp):
+        return 0.0
+    lo, hi = 0.0, 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if contains(hull, cp + mid * np.asarray(d)):
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 _interrupted = threading.Event()
 
 
-def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, seed: int, pool: Pool) -> bool:
+def _survives(impulse: float, direction: str, condition: str, stabilizer: bool, seed: int, pool: Pool) -> bool:
     if _interrupted.is_set():
         raise RuntimeError("interrupted")
     dx, dy = PUSH_DIRS[direction]
     f = impulse / PUSH_DURATION
-    if walking:
-        # 4 steps; the push lands at the middle of the second single support
-        at = 1.0 + 1.1 + 0.5 * 0.88
+    if condition != "standing":
+        at = PHASES[condition][0]
         opts = RunOptions(
             scenario="walk",
-            overrides={"steps": 4},
+            overrides={"steps": WALK_STEPS},
             seed=seed,
             stabilizer=stabilizer,
             pushes=[(at, (dx * f, dy * f, 0.0), PUSH_DURATION)],
@@ -580,7 +645,7 @@ def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, s
             seed=seed,
             stabilizer=stabilizer,
             duration=4.0,
-            pushes=[(0.5, (dx * f, dy * f, 0.0), PUSH_DURATION)],
+            pushes=[(STAND_PUSH_AT, (dx * f, dy * f, 0.0), PUSH_DURATION)],
         )
     res = pool.run(opts)
     if not res.ok:
@@ -590,7 +655,7 @@ def _survives(impulse: float, direction: str, walking: bool, stabilizer: bool, s
 
 def bisect_impulse(
     direction: str,
-    walking: bool,
+    walking: bool | str,
     stabilizer: bool,
     seed: int,
     pool: Pool | None = None,
@@ -601,17 +666,18 @@ def bisect_impulse(
     on ``pool`` (default: a local Ray instance with one worker)."""
     own = pool is None
     pool = pool or RayPool(workers=1)
+    condition = walking if isinstance(walking, str) else ("walking" if walking else "standing")
     lo = 0.0
     trials = []
-    if not _survives(0.0, direction, walking, stabilizer, seed, pool):
+    if not _survives(0.0, direction, condition, stabilizer, seed, pool):
         return {"max_impulse_ns": 0.0, "trials": [(0.0, False)]}
     trials.append((0.0, True))
-    if _survives(hi, direction, walking, stabilizer, seed, pool):
+    if _survives(hi, direction, condition, stabilizer, seed, pool):
         return {"max_impulse_ns": hi, "trials": [*trials, (hi, True)], "capped": True}
     trials.append((hi, False))
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        ok = _survives(mid, direction, walking, stabilizer, seed, pool)
+        ok = _survives(mid, direction, condition, stabilizer, seed, pool)
         trials.append((mid, ok))
         lo, hi = (mid, hi) if ok else (lo, mid)
     if own:
@@ -624,22 +690,24 @@ def push_sweep(
     seed: int = 0,
     progress: Progress | None = None,
     workers: int = 1,
-    directions: tuple[str, ...] = ("forward", "backward", "sideways"),
+    directions: tuple[str, ...] = ("forward", "backward", "left", "right"),
     tol: float = 1.0,
     hi: float = 40.0,
     pool: Pool | None = None,
+    conditions: tuple[str, ...] = ("standing", "walking-double", "walking-early", "walking-late"),
 ) -> dict[str, Any]:
-    """Largest survivable push per condition, direction and stabilizer on/off.
-    The bisections run side by side; their trials are Ray tasks on ``pool``
-    (default: a local Ray instance with ``workers`` trials at once; see
-    :class:`~liptrack.lab.batch.RayPool` for a cluster)."""
-    jobs = [(d, w, s) for w in (False, True) for d in directions for s in (True, False)]
+    """Largest survivable push per condition (standing, or walking at a phase of
+    :data:`PHASES`), direction and stabilizer on/off, against the LIPM ankle
+    limit of that condition. The bisections run side by side; their trials are
+    Ray tasks on ``pool`` (default: a local Ray instance with ``workers`` trials
+    at once; see :class:`~liptrack.lab.batch.RayPool` for a cluster)."""
+    jobs = [(d, w, s) for w in conditions for d in directions for s in (True, False)]
     done = 0
     results: dict[str, Any] = {}
     own = pool is None
     pool = pool or RayPool(workers=max(1, workers))
 
-    def one(job: tuple[str, bool, bool]) -> tuple[tuple[str, bool, bool], dict[str, Any]]:
+    def one(job: tuple[str, str, bool]) -> tuple[tuple[str, str, bool], dict[str, Any]]:
         d, w, s = job
         return job, bisect_impulse(d, w, s, seed, pool, hi=hi, tol=tol)
 
@@ -649,7 +717,7 @@ def push_sweep(
     try:
         for job, r in ex.map(one, jobs):
             d, w, s = job
-            key = f"{'walking' if w else 'standing'}/{d}/{'on' if s else 'off'}"
+            key = f"{w}/{d}/{'on' if s else 'off'}"
             results[key] = r
             done += 1
             if progress:
@@ -663,22 +731,23 @@ def push_sweep(
         if own:
             pool.close()  # type: ignore[attr-defined]
     table = []
-    for w in ("standing", "walking"):
+    for w in conditions:
         for d in directions:
             if f"{w}/{d}/on" not in results:
                 continue
             on = results[f"{w}/{d}/on"]["max_impulse_ns"]
             off = results[f"{w}/{d}/off"]["max_impulse_ns"]
-            lim = ankle_limit(d)
+            lim = ankle_limit(d, w)
             table.append(
                 {
                     "condition": w,
+                    "phase": "standing, double support" if w == "standing" else PHASES[w][1],
                     "direction": d,
                     "stabilizer_on_ns": on,
                     "stabilizer_off_ns": off,
                     "ankle_limit_ns": lim,
-                    "on_over_limit": on / lim,
-                    "off_over_limit": off / lim,
+                    "on_over_limit": on / lim if lim > 0 else None,
+                    "off_over_limit": off / lim if lim > 0 else None,
                 }
             )
     plt = _plt()
@@ -723,7 +792,7 @@ def run_experiment(
     on ``workers`` local pairs; robustness runs ``seeds`` seeds from ``seed``
     on each of ``plants``."""
     out.mkdir(parents=True, exist_ok=True)
-    if pool is None and name in ("push-sweep", "robustness", "all"):
+    if pool is None and name in ("push-sweep", "robustness", "terrain", "all"):
         with RayPool(workers=max(1, workers)) as own:
             return run_experiment(name, out, seed, progress, workers, short, own, seeds, plants, apply)
     if name == "step-response":
@@ -736,7 +805,17 @@ def run_experiment(
         figs = pavement(out, seed, progress, short=short)
     elif name == "push-sweep":
         figs = (
-            push_sweep(out, seed, progress, workers=workers, directions=("sideways",), tol=10.0, hi=20.0, pool=pool)
+            push_sweep(
+                out,
+                seed,
+                progress,
+                workers=workers,
+                directions=("sideways",),
+                tol=10.0,
+                hi=20.0,
+                pool=pool,
+                conditions=("standing", "walking"),
+            )
             if short
             else push_sweep(out, seed, progress, workers=workers, pool=pool)
         )
@@ -744,6 +823,10 @@ def run_experiment(
         from liptrack.lab.robustness import robustness
 
         figs = robustness(out, seed, progress, workers, short, 2 if short else seeds, plants, pool)
+    elif name == "terrain":
+        from liptrack.lab.terrain_map import terrain_sweep
+
+        figs = terrain_sweep(out, seed, progress, workers, short, min(seeds, 10), pool)
     elif name == "all":
         figs = {
             n: run_experiment(n, out, seed, progress, workers, short, pool, seeds, plants, apply) for n in EXPERIMENTS
@@ -806,16 +889,19 @@ def summary_markdown(figs: dict[str, Any]) -> str:
         L += [
             "## Push sweep",
             "",
-            f"Pushes of {ps['push_duration_s']} s on the pelvis; walking: "
-            f"{ps['walking_phase']}; bisection to {ps['resolution_ns']} N s.",
+            f"Pushes of {ps['push_duration_s']} s on the pelvis, walking at the phase of each row; "
+            f"bisection to {ps['resolution_ns']} N s. The LIPM ankle limit is M omega d, d from the "
+            "pattern's capture point at the push to the support polygon's edge in the push's direction.",
             "",
             "| condition | direction | on [N s] | off [N s] | LIPM ankle limit [N s] | on/limit |",
             "|---|---|---|---|---|---|",
         ]
         for r in ps["table"]:
+            ratio = r["on_over_limit"]
             L.append(
                 f"| {r['condition']} | {r['direction']} | {r['stabilizer_on_ns']:.1f} | "
-                f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | {r['on_over_limit']:.2f} |"
+                f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | "
+                f"{'-' if ratio is None else f'{ratio:.2f}'} |"
             )
         L += ["", "![](push-sweep.png)", ""]
     return "\n".join(L)

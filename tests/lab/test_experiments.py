@@ -108,3 +108,49 @@ def test_bench_short_is_well_formed():
             v = b[section][k]
             assert isinstance(v, int | float) and np.isfinite(v), (section, k, v)
     assert b["lockstep"]["ok"] is True
+
+
+def test_ankle_limit_follows_the_support_polygon_of_the_phase():
+    from liptrack.lab.experiments import PHASES
+
+    standing = {d: ankle_limit(d, "standing") for d in ("forward", "backward", "left", "right")}
+    assert standing["left"] == pytest.approx(standing["right"], rel=1e-6)  # symmetric stance
+    # single support on the right foot (mid and late): the polygon is one sole,
+    # so a push to the left (over the sole's inner edge) is caught by far less
+    # than standing; the capture point moves left as the step goes on
+    for c in ("walking-early", "walking", "walking-late"):
+        assert ankle_limit("left", c) < 0.5 * standing["left"], c
+    assert ankle_limit("left", "walking-late") < ankle_limit("left", "walking") < ankle_limit("left", "walking-early")
+    # double support while walking: both soles, limits of the standing order
+    for d in ("forward", "backward", "left", "right"):
+        assert 0.4 * standing[d] < ankle_limit(d, "walking-double") < 2.5 * standing[d], d
+    assert set(PHASES) == {"walking", "walking-double", "walking-early", "walking-late"}
+
+
+def test_terrain_map_covers_both_slopes_and_tiles_and_renders(tmp_path):
+    from liptrack.lab.terrain_map import grounds, markdown, plot
+    from liptrack.terrain_spec import parse_terrain
+
+    g = grounds()
+    fams = {f for f, _s, _v in g}
+    assert fams == {"flat", "along", "across", "tiles"}
+    for _f, spec, _v in g:
+        parse_terrain(spec.format(seed=3))  # every ground is a valid spec
+    table = [
+        {
+            "family": f,
+            "terrain": s.format(seed="SEED"),
+            "value": v,
+            "survived": 1,
+            "n": 2,
+            "fell_seeds": [4],
+            "errors": [],
+            "distance_m_median": 0.5,
+        }
+        for f, s, v in g
+    ]
+    figs = {"seeds": [3, 4], "table": table}
+    md = markdown(figs)
+    assert "| cross:-6 | 1/2 | 4 | 0.50 |" in md and "seeds 3-4" in md
+    plot(figs, tmp_path / "t.png")
+    assert (tmp_path / "t.png").stat().st_size > 10000

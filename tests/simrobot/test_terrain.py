@@ -155,3 +155,29 @@ def test_terrain_stands_still_without_contact_chatter(spec):
             s = emu.sensors()
             fz.append(s.ft_r[2] + s.ft_l[2])
     assert np.std(fz) < 2.0 and min(fz) > 300.0
+
+
+@pytest.mark.parametrize("deg", [5.0, -5.0])
+def test_cross_slope_rolls_the_standing_feet_its_way(deg):
+    """The robot stood on a sideways slope (its start moved onto it): the soles,
+    held flat by their servos but compliant through the rubber bush and the
+    soft contact, roll with the ground; to the left (+y up) for a positive DEG,
+    in the truth."""
+    from dataclasses import replace
+
+    from liptrack.config import SimConfig
+    from liptrack.maths.rotations import quat_to_matrix, rpy_of
+    from simrobot.emulator import Emulator
+
+    cfg = SimConfig(terrain=f"cross:{deg}", slope_start_m=-1.5, plant="ideal")
+    emu = Emulator(replace(cfg, noise=cfg.noise.scaled(0.0)))
+    q = np.array(emu.sensors().q)
+    for _ in range(200):
+        emu.set_command(q)
+        emu.step()
+    tr = emu.truth()
+    for quat in (tr.sole_quat_r, tr.sole_quat_l):
+        roll = math.degrees(rpy_of(quat_to_matrix(quat))[0])
+        assert math.copysign(1.0, roll) == math.copysign(1.0, deg) and abs(roll) > 1.0, roll
+    # and the left sole stands higher than the right on a slope rising to the left
+    assert (tr.sole_pos_l[2] - tr.sole_pos_r[2]) * deg > 0
