@@ -35,7 +35,17 @@ def test_push_sweep_on_ray_gives_the_serial_limits(tmp_path):
     from liptrack.lab.experiments import bisect_impulse, push_sweep
 
     with RayPool(workers=2) as pool:
-        figs = push_sweep(tmp_path, 0, None, workers=2, directions=("sideways",), tol=10.0, hi=20.0, pool=pool)
+        figs = push_sweep(
+            tmp_path,
+            0,
+            None,
+            workers=2,
+            directions=("sideways",),
+            tol=10.0,
+            hi=20.0,
+            pool=pool,
+            conditions=("standing", "walking"),
+        )
         assert pool.done == sum(len(r["trials"]) for r in figs["trials"].values())
     serial = bisect_impulse("sideways", False, True, 0, SerialPool(), hi=20.0, tol=10.0)
     assert figs["trials"]["standing/sideways/on"]["max_impulse_ns"] == serial["max_impulse_ns"]
