@@ -142,6 +142,7 @@ class Stabilizer:
             d_l=(gains.foot_d_l_roll, gains.foot_d_l_pitch),
             t_l=(gains.foot_t_l_roll, gains.foot_t_l_pitch),
             t_standing=gains.foot_t_standing,
+            t_contact=gains.foot_t_contact or None,
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
         self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
@@ -305,11 +306,11 @@ class Stabilizer:
             ref_r = tau_ref_r if poly_r is not None else (np.zeros(3) if f_r[2] > touch else t_r)
             ref_l = tau_ref_l if poly_l is not None else (np.zeros(3) if f_l[2] > touch else t_l)
             # the long standing T only while the pattern stands still (foot_t_standing)
-            standing = (
-                at_rest and (poly_r is not None or f_r[2] > touch),
-                at_rest and (poly_l is not None or f_l[2] > touch),
-            )
-            st.feet = foot_torque_step(st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt, standing)
+            on_r = poly_r is not None or f_r[2] > touch
+            on_l = poly_l is not None or f_l[2] > touch
+            standing = (at_rest and on_r, at_rest and on_l)
+            contact = (on_r, on_l)  # foot_t_contact while walking
+            st.feet = foot_torque_step(st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt, standing, contact)
             st.z_ctrl = force_difference_step(
                 st.z_ctrl,
                 dist.f_r[2],

@@ -55,6 +55,11 @@ class Gains:
     control (the realised ZMP falls short of p^d*: half of it at 0.5 s, Fig. 9);
     walking, the feet's T above is kept, as a long one lets the damping outputs
     drift over the steps (with 5 s, 5 of 30 seeded 10-step walks fell)."""
+    foot_t_contact: float = 0.0
+    """Time constant T of eq. (14) for a foot on the ground while walking, s;
+    0: the feet's own T above (liptrack's option). The paper's T "retrieves the
+    neutral point when the foot is in the air at swing phase"; a long T on the
+    ground lets a support foot keep the tilt that fits a slope (docs/equations.md)."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -146,6 +151,9 @@ SPECS: dict[str, Spec] = {
     "foot_t_l_pitch": Spec("float", 0.01, 100.0, "s", "left foot time constant T, pitch (eq. 14)"),
     "foot_t_standing": Spec(
         "float", 0.05, 1000.0, "s", "time constant T of a foot on the ground while the pattern stands still (eq. 14)"
+    ),
+    "foot_t_contact": Spec(
+        "float", 0.0, 1000.0, "s", "time constant T of a foot on the ground while walking (eq. 14; 0: the feet's own T)"
     ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),

@@ -39,6 +39,10 @@ class FootTorqueParams:
     t_standing: float | None = None
     """T for a foot standing on the ground while the pattern stands still, s
     (None: always the feet's own T)."""
+    t_contact: float | None = None
+    """T for a foot on the ground while walking, s (None: the feet's own T).
+    The paper's T "retrieves the neutral point when the foot is in the air";
+    a long one here lets a support foot fit a sloped ground."""
 
 
 @dataclass(frozen=True)
@@ -58,11 +62,14 @@ def foot_torque_step(
     params: FootTorqueParams,
     dt: float,
     standing: tuple[bool, bool] = (False, False),
+    contact: tuple[bool, bool] = (False, False),
 ) -> FootTorqueState:
     """Eqs. (16)-(17) for both feet over ``dt`` s.
 
     ``standing``: (right, left) standing on the ground while the pattern stands
     still; such a foot uses ``params.t_standing`` as its T when that is set.
+    ``contact``: (right, left) on the ground while walking; such a foot uses
+    ``params.t_contact`` when that is set. Otherwise a foot uses its own T.
 
     ``tau_*``: reaction torques (x, y[, z]) in each foot's frame, N m. For a
     foot in the air pass the reference equal to the measurement (zero error)
@@ -70,10 +77,18 @@ def foot_torque_step(
     """
     lim = params.limit_rad
     out = []
-    tc = params.t_standing
+    ts, tc = params.t_standing, params.t_contact
+
+    def t_of(own: tuple[float, float], i: int) -> tuple[float, float]:
+        if ts and standing[i]:
+            return (ts, ts)
+        if tc and contact[i]:
+            return (tc, tc)
+        return own
+
     for st, tr, tm, D, T in (
-        (state.r, tau_ref_r, tau_meas_r, params.d_r, (tc, tc) if tc and standing[0] else params.t_r),
-        (state.l, tau_ref_l, tau_meas_l, params.d_l, (tc, tc) if tc and standing[1] else params.t_l),
+        (state.r, tau_ref_r, tau_meas_r, params.d_r, t_of(params.t_r, 0)),
+        (state.l, tau_ref_l, tau_meas_l, params.d_l, t_of(params.t_l, 1)),
     ):
         # floor-torque convention of the paper: negate the reaction torques
         a = [damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)]

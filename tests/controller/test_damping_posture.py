@@ -147,3 +147,24 @@ def test_foot_on_ground_uses_its_own_time_constant():
         st = foot_torque_step(st, z, z, z, z, p, 0.005, standing=(True, False))
     np.testing.assert_allclose(st.r, (0.1 * np.exp(-1 / 5.0), -0.1 * np.exp(-1 / 5.0)), rtol=1e-9)
     np.testing.assert_allclose(st.l, (0.1 * np.exp(-1 / 0.5), -0.1 * np.exp(-1 / 0.5)), rtol=1e-9)
+
+
+def test_foot_on_the_ground_while_walking_uses_the_contact_time_constant():
+    """foot_t_contact: a foot on the ground while walking leaks with it; in the
+    air with its own T; standing still overrides both; 0/None keeps its own T."""
+    from controller.posture_force.foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step
+
+    z = np.zeros(3)
+    for t_contact, expect in ((2.0, 2.0), (None, 0.5)):
+        p = FootTorqueParams(
+            d_r=(150.0, 150.0), t_r=(0.5, 0.5), d_l=(150.0, 150.0), t_l=(0.5, 0.5), t_standing=5.0, t_contact=t_contact
+        )
+        st = FootTorqueState(r=(0.1, -0.1), l=(0.1, -0.1))
+        for _ in range(200):  # 1 s, zero torque error; right on the ground walking, left in the air
+            st = foot_torque_step(st, z, z, z, z, p, 0.005, standing=(False, False), contact=(True, False))
+        np.testing.assert_allclose(st.r[0], 0.1 * np.exp(-1 / expect), rtol=1e-9)
+        np.testing.assert_allclose(st.l[0], 0.1 * np.exp(-1 / 0.5), rtol=1e-9)
+        st = FootTorqueState(r=(0.1, -0.1), l=(0.1, -0.1))
+        for _ in range(200):  # standing still wins over contact
+            st = foot_torque_step(st, z, z, z, z, p, 0.005, standing=(True, False), contact=(True, False))
+        np.testing.assert_allclose(st.r[0], 0.1 * np.exp(-1 / 5.0), rtol=1e-9)
