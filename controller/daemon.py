@@ -46,7 +46,7 @@ from liptrack import wire
 from liptrack.config import Config
 from liptrack.maths.rotations import mean_yaw, yaw_of
 from liptrack.memstats import process_memory
-from liptrack.net import Latest, open_session
+from liptrack.net import Fifo, Latest, open_session
 from liptrack.params import ParamError, ParamSet, describe, get_params
 from liptrack.realtime import GcPause, normal_thread, tick_thread
 
@@ -444,7 +444,11 @@ class ControllerService:
         self.session = session
         self.core = Core(cfg, kin)
         self.wake = threading.Event()
-        self.sensor_in = Latest(self.wake.set)
+        # lockstep answers every sensor tick in order (the emulator may send the
+        # next one before this one is answered); realtime wants the latest
+        self.sensor_in: Fifo | Latest = Fifo(self.wake.set) if self.c.mode == "lockstep" else Latest(self.wake.set)
+        self.recent_cmds: dict[int, bytes] = {}
+        """The last few commands by tick, resent when their sensors are republished."""
         self.requests: queue.SimpleQueue[tuple[str, zenoh.Query]] = queue.SimpleQueue()
         k = self.keys
         # DROP, never BLOCK: a dead peer must not stall the loop; lockstep recovers a
@@ -625,8 +629,9 @@ class ControllerService:
         while not stop.is_set():
             if gcp is not None:
                 gcp.idle()
-            self.wake.wait(timeout=0.01)
-            self.wake.clear()
+            if not self.sensor_in.pending():
+                self.wake.wait(timeout=0.01)
+                self.wake.clear()
             self.handle_requests()
             payload = self.sensor_in.take()
             now = time.monotonic()
@@ -651,21 +656,30 @@ class ControllerService:
                 self.counters["bad_messages"] += 1
                 continue
             self.last_sensor_wall = now
-            if s.reset_count != core.reset_count:
+            joined = s.reset_count != core.reset_count
+            if joined:
                 if core.reset_count != -1:
                     core.event("robot_reset", f"the robot restarted (reset {s.reset_count}): controller reset")
                     core.reset()
                 core.reset_count = s.reset_count
-                core.last_tick = s.tick - 1
+                # joining a robot at tick k > 0: lockstep may wait for the command
+                # of k-1 too (pipelined), so answer up to two ticks before
+                core.last_tick = s.tick - 1 - min(2, s.tick) if not realtime else s.tick - 1
+                self.recent_cmds.clear()
             if s.tick == core.last_tick:
+                # republished: its command, or (pipelined lockstep) the one before
+                # it, was lost; answer both again, in order
                 self.counters["duplicate_sensors"] += 1
-                if self.last_cmd_bytes:
-                    self.pub_cmd.put(self.last_cmd_bytes)
+                for t in (s.tick - 1, s.tick):
+                    again = self.recent_cmds.get(t)
+                    if again is not None:
+                        self.pub_cmd.put(again)
                 continue
             if s.tick < core.last_tick:
-                self.counters["stale_sensors"] += 1
+                self.counters["stale_sensors"] += 1  # out of order
                 continue
-            if s.tick > core.last_tick + 1:
+            skipped = s.tick - core.last_tick - 1
+            if skipped > 0 and not joined:
                 self.counters["sensor_gaps"] += 1
             if core.state == "no_sensors":
                 core.set_state(getattr(self, "prev_state", "standing"), s.tick, None)
@@ -673,8 +687,19 @@ class ControllerService:
             t0 = time.perf_counter()
             cmd = core.step(s)
             compute = time.perf_counter() - t0
-            self.last_cmd_bytes = wire.encode(wire.Command(tick=s.tick, q_ref=cmd.tolist(), reset_count=s.reset_count))
+            q_ref = cmd.tolist()
+            if skipped > 0 and not realtime:
+                # lockstep waits for the command of every tick (pipelined, of the
+                # one before): answer the lost ticks with this reference
+                for t in range(max(s.tick - 2, s.tick - skipped), s.tick):
+                    fill = wire.encode(wire.Command(tick=t, q_ref=q_ref, reset_count=s.reset_count))
+                    self.recent_cmds[t] = fill
+                    self.pub_cmd.put(fill)
+            self.last_cmd_bytes = wire.encode(wire.Command(tick=s.tick, q_ref=q_ref, reset_count=s.reset_count))
             self.pub_cmd.put(self.last_cmd_bytes)
+            self.recent_cmds[s.tick] = self.last_cmd_bytes
+            while len(self.recent_cmds) > 4:
+                del self.recent_cmds[next(iter(self.recent_cmds))]
             latency = time.perf_counter() - t_arrival
             if realtime and latency > dt:
                 self.counters["late_ticks"] += 1

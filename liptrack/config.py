@@ -290,6 +290,12 @@ class SimConfig:
     """Realtime mode: spin this long before each deadline instead of sleeping
     (sleep overshoots by tens of microseconds or more), s."""
     publish_truth: bool = True
+    pipeline: bool = True
+    """Lockstep with an actuation delay (``delay_ticks`` >= 1): step tick k's
+    physics while the controller answers tick k's sensors (that answer acts a
+    tick later anyway). The physics is the same as one tick at a time; only the
+    two processes overlap. Off: one tick at a time (always so with injected
+    network faults)."""
     pushes: tuple[PushConfig, ...] = ()
     net_faults: NetFaultConfig = field(default_factory=NetFaultConfig)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -67,6 +68,38 @@ def open_session(net: NetworkConfig, *, listen: bool = True) -> zenoh.Session:
     return zenoh.open(zenoh_config(net, listen=listen))
 
 
+class Fifo:
+    """A subscriber callback that queues the samples' payload bytes (oldest
+    first, at most ``maxlen``: the oldest is dropped beyond), and wakes a
+    waiter. For lockstep, where every message must be answered in order. The
+    callback does nothing else (loop-shape rule)."""
+
+    def __init__(self, wake: Callable[[], None] | None = None, maxlen: int = 8) -> None:
+        self._q: deque[bytes] = deque(maxlen=maxlen)
+        self.count = 0
+        self._wake = wake
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        self._q.append(sample.payload.to_bytes())
+        self.count += 1
+        if self._wake is not None:
+            self._wake()
+
+    def take(self) -> bytes | None:
+        """The oldest queued payload, or None."""
+        try:
+            return self._q.popleft()
+        except IndexError:
+            return None
+
+    def pending(self) -> bool:
+        return bool(self._q)
+
+    def put_back(self, payload: bytes) -> None:
+        """Return a payload taken too early to the front of the queue."""
+        self._q.appendleft(payload)
+
+
 class Latest:
     """A subscriber callback that keeps only the latest sample's payload bytes,
     and wakes a waiter. The callback does nothing else (loop-shape rule)."""
@@ -85,3 +118,6 @@ class Latest:
     def take(self) -> bytes | None:
         p, self.payload = self.payload, None
         return p
+
+    def pending(self) -> bool:
+        return self.payload is not None

@@ -52,12 +52,19 @@ class Emulator:
     message. ``q_ref`` holds the joint references the servos track.
     """
 
-    def __init__(self, cfg: SimConfig, reset_count: int = 0) -> None:
+    def __init__(self, cfg: SimConfig, reset_count: int = 0, lead: int = 0) -> None:
+        """``lead``: commands are given ``lead`` ticks late, the one answering
+        tick k set before stepping tick k + lead (pipelined lockstep); the
+        physics is unchanged, the delay line being ``lead`` shorter. At most the
+        realistic plant's ``delay_ticks``."""
         self.cfg = cfg
         self.dt = cfg.dt
         self.substeps = cfg.substeps
         self.reset_count = reset_count
         self.realistic = cfg.plant == "realistic"
+        if not 0 <= lead <= (cfg.realistic.delay_ticks if self.realistic else 0):
+            raise ValueError("lead must be in [0, the realistic plant's delay_ticks]")
+        self.lead = lead
         self.physics_warnings = 0
         """MuJoCo warnings of any kind since the emulator started."""
         self.physics_errors = 0
@@ -109,6 +116,11 @@ class Emulator:
         self._hi = np.empty(len(names))
 
     @property
+    def delay_ticks(self) -> int:
+        """Ticks between a sensor tick and the physics its command drives (0 on the ideal plant)."""
+        return self.cfg.realistic.delay_ticks if self.realistic else 0
+
+    @property
     def terrain(self) -> Terrain:
         assert self._terrain is not None
         return self._terrain
@@ -146,7 +158,7 @@ class Emulator:
         if self.realistic:
             rc = self.cfg.realistic
             self.rng_plant = np.random.default_rng([seed, 11])
-            self.delay = P.CommandDelay(rc.delay_ticks, self.q_ref)
+            self.delay = P.CommandDelay(rc.delay_ticks - self.lead, self.q_ref)
             self.errors = P.SensorErrors.draw(rc.sensors, self.rng_plant)
             h = m.opt.timestep
             sc = rc.sensors

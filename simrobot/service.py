@@ -28,7 +28,7 @@ import zenoh
 
 from liptrack import wire
 from liptrack.config import Config
-from liptrack.net import Latest, open_session
+from liptrack.net import Fifo, Latest, open_session
 from liptrack.terrain_spec import parse_terrain
 from simrobot.emulator import Emulator, PhysicsError
 
@@ -46,9 +46,18 @@ class SimService:
         # a new process starts a new reset_count range, so subscribers can tell a
         # restarted emulator from the old one (its ticks start again at 0)
         boot = int.from_bytes(os.urandom(3), "little") * 1000
-        self.emu = Emulator(cfg.sim, reset_count=boot)
+        nf = cfg.sim.net_faults
+        from simrobot.faults import FaultyLink, NetFaults
+
+        faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
+        delay = cfg.sim.realistic.delay_ticks if cfg.sim.plant == "realistic" else 0
+        lockstep = cfg.sim.mode == "lockstep"
+        self.pipelined = lockstep and cfg.sim.pipeline and delay >= 1 and not faults.active
+        """Lockstep: tick k is stepped while the controller answers it (its command acts a tick later)."""
+        self.emu = Emulator(cfg.sim, reset_count=boot, lead=1 if self.pipelined else 0)
         self.wake = threading.Event()
-        self.cmd_in = Latest(self.wake.set)
+        # lockstep answers every tick in order: queue the commands; realtime wants the latest
+        self.cmd_in: Fifo | Latest = Fifo(self.wake.set) if lockstep else Latest(self.wake.set)
         self.requests: queue.SimpleQueue[zenoh.Query] = queue.SimpleQueue()
         k = self.keys
         # DROP, never BLOCK: a dead peer must not stall the loop; lockstep recovers a
@@ -71,6 +80,8 @@ class SimService:
         """Sensor messages published (republishes included)."""
         self.commands_applied = 0
         """Ticks whose physics ran with a fresh command answering them."""
+        self.lead_ticks = 0
+        """Pipelined lockstep: ticks stepped before any command was due (the first after a reset)."""
         self.overruns = 0
         """Realtime: deadlines missed because a tick overran its period."""
         self.realtime_report: Any = None
@@ -79,10 +90,6 @@ class SimService:
         self.last_cmd_wall = time.monotonic()
         self._last_status = 0.0
         self._sensor_bytes = b""
-        nf = cfg.sim.net_faults
-        from simrobot.faults import FaultyLink, NetFaults
-
-        faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
         self.link = FaultyLink(faults, self.pub_sensors.put) if faults.active else None
 
     def announce_plant(self) -> None:
@@ -125,7 +132,7 @@ class SimService:
             physics_errors=e.physics_errors,
             sensors_sent=self.sensors_sent,
             commands_applied=self.commands_applied,
-            ticks_without_command=max(0, self.ticks_total - self.commands_applied),
+            ticks_without_command=max(0, self.ticks_total - self.commands_applied - self.lead_ticks),
             overruns=self.overruns,
         )
 
@@ -164,21 +171,31 @@ class SimService:
             self.maybe_status(force=True)
 
     def take_command(self) -> wire.Command | None:
-        """The latest command if it is valid and answers the current tick."""
-        p = self.cmd_in.take()
-        if p is None:
-            return None
-        try:
-            cmd = wire.decode(p, wire.Command)
-        except wire.WireError as e:
-            self.bad += 1
-            log.debug("bad command: %s", e)
-            return None
+        """The command answering the tick the physics needs next (the current
+        tick, or the one before when pipelined), if it has arrived and is valid;
+        older ones are dropped as stale, a newer one waits its turn."""
         e = self.emu
-        if cmd.reset_count != e.reset_count or cmd.tick != e.tick:
-            self.stale += 1
-            return None
-        return cmd
+        need = max(e.tick - e.lead, 0)
+        while True:
+            p = self.cmd_in.take()
+            if p is None:
+                return None
+            try:
+                cmd = wire.decode(p, wire.Command)
+            except wire.WireError as ex:
+                self.bad += 1
+                log.debug("bad command: %s", ex)
+                continue
+            if cmd.reset_count != e.reset_count or cmd.tick < need:
+                self.stale += 1
+                continue
+            if cmd.tick > need:
+                if isinstance(self.cmd_in, Fifo):
+                    self.cmd_in.put_back(p)
+                else:
+                    self.stale += 1
+                return None
+            return cmd
 
     def handle_requests(self) -> bool:
         """Serve pending control queries; True if the robot was reset."""
@@ -259,36 +276,64 @@ class SimService:
             return False
 
     # ----------------------------------------------------------------- loops
-    def run_lockstep(self, stop: threading.Event) -> None:
-        self.announce_plant()
+    def _start_ticks(self) -> None:
+        """Tick 0's sensors (after a reset too). Every run starts from the answer
+        to tick 0, so a controller that joins late still starts at tick 0."""
         self.publish_sensors()
+
+    def _lead_ticks(self) -> bool:
+        """Pipelined, on the first command: the ticks its physics does not need
+        yet (the servos hold the stand posture). False if the physics diverged."""
+        while self.emu.tick < self.emu.lead:
+            self.lead_ticks += 1
+            if not self.step():
+                return False
+            self.publish_sensors()
+        return True
+
+    def run_lockstep(self, stop: threading.Event) -> None:
+        """Tick k+1 is simulated once the command its physics needs has arrived:
+        the one answering sensors(k), or, pipelined, sensors(k-1) (the plant's
+        actuation delay makes them the same physics). While waiting, the
+        latest sensors are republished every ``republish_s``."""
+        self.announce_plant()
+        self._start_ticks()
         self.maybe_status(force=True)
         last_pub = time.monotonic()
         while not stop.is_set():
             self.wake.wait(timeout=self.scfg.republish_s)
             self.wake.clear()
             if self.handle_requests():
-                self.publish_sensors()
+                self._start_ticks()
                 last_pub = time.monotonic()
                 continue
-            cmd = self.take_command()
-            now = time.monotonic()
-            if cmd is None:
-                if now - last_pub >= self.scfg.republish_s:
-                    self.pub_sensors.put(self._sensor_bytes)  # same tick, same bytes
-                    self.sensors_sent += 1
-                    last_pub = now
-                if now - self.last_cmd_wall > self.scfg.watchdog_s:
-                    self.set_state("waiting")
+            while not stop.is_set():
+                cmd = self.take_command()
+                now = time.monotonic()
+                if cmd is None:
+                    break
+                self.last_cmd_wall = now
+                self.set_state("running")
+                if not self._lead_ticks():
+                    self._start_ticks()
+                    break
+                self.emu.set_command(cmd.q_ref)
+                self.commands_applied += 1
+                if self.step():
+                    self.publish_sensors()
+                else:  # diverged: the robot was reset
+                    self._start_ticks()
+                last_pub = time.monotonic()
                 self.maybe_status()
-                continue
-            self.last_cmd_wall = now
-            self.set_state("running")
-            self.emu.set_command(cmd.q_ref)
-            self.commands_applied += 1
-            self.step()
-            self.publish_sensors()
-            last_pub = time.monotonic()
+            now = time.monotonic()
+            if now - last_pub >= self.scfg.republish_s:
+                # the latest tick, same bytes (the controller answers it and, for
+                # a pipelined plant, the tick before it again)
+                self.pub_sensors.put(self._sensor_bytes)
+                self.sensors_sent += 1
+                last_pub = now
+            if now - self.last_cmd_wall > self.scfg.watchdog_s:
+                self.set_state("waiting")
             self.maybe_status()
 
     def run_realtime(self, stop: threading.Event) -> None:

@@ -51,6 +51,15 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
 
                 procs["recorder"] = spawn_recorder(robot, endpoint, f"/tmp/{robot}.mcap")
             _wait_keys(s, {keys.alive_sim, keys.alive_ctrl}, list(procs.values()), 60.0, keys)
+            # the first sample once the controller ticks: its tick thread locks
+            # its memory (mlockall, where permitted) when it starts, a one-off
+            # step in RSS that is not growth
+            t_ready = time.monotonic() + 30.0
+            while time.monotonic() < t_ready:
+                cs = _query(s, keys.ctrl_control, wire.CtrlControlRequest(op="status"), wire.CtrlControlReply)
+                if cs.status is not None and cs.status.state == "standing":
+                    break
+                time.sleep(0.1)
             t0 = time.monotonic()
             end = t0 + minutes * 60.0
             next_sample = t0

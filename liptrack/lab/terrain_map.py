@@ -19,7 +19,7 @@ import numpy as np
 from liptrack.lab.batch import Pool, RayPool
 from liptrack.lab.run import RunOptions, RunResult
 
-SLOPES_DEG = (-6.0, -4.0, -2.0, 2.0, 4.0, 6.0)
+SLOPES_DEG = (-6.0, -5.0, -4.0, -3.0, -2.0, 2.0, 3.0, 4.0, 5.0, 6.0)
 TILES_M = (0.01, 0.02, 0.03)
 TERRAIN_SEED_OFFSET = 2000
 
@@ -139,6 +139,7 @@ def plot(figs: dict[str, Any], path: Path) -> None:
     ax.set_yticks([0, 1], ["across (cross:DEG)", "along (slope:DEG)"])
     ax.set_xlabel("slope [deg] (positive: uphill / rising to the left)")
     ax.set_ylim(-0.7, 1.7)
+    ax.set_xlim(min(SLOPES_DEG) - 1.0, max(SLOPES_DEG) + 1.0)
     ax.set_title("survived / seeds")
     ax = axes[1]
     rs = [flat, *sorted([r for r in rows if r["family"] == "tiles"], key=lambda r: r["value"])]
@@ -148,6 +149,7 @@ def plot(figs: dict[str, Any], path: Path) -> None:
     for x, r in zip(xs, rs):
         ax.annotate(f"{r['survived']}/{r['n']}", (x, 0), ha="center", va="center", fontsize=8)
     ax.set_yticks([])
+    ax.set_xlim(min(xs) - 0.5, max(xs) + 0.5)
     ax.set_xlabel("paving tiles: amplitude [cm] (rough:A)")
     ax.set_title("pavement")
     fig.suptitle(f"Where the robot walks (pavement pattern, seeds {figs['seeds'][0]}-{figs['seeds'][-1]}, truth)")

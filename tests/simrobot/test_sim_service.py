@@ -22,17 +22,23 @@ def drive(session, net, n, q_ref=None, timeout=30.0):
     got = []
     hold = q_ref
     while answered < n - 1 and time.monotonic() < t_end:
-        items = sens.snapshot()
-        if items and items[-1].tick > answered:
-            s = items[-1]
+        # lockstep: answer every sensor tick, in order (pipelined, the emulator
+        # sends tick k+1 before tick k is answered)
+        fresh = [m for m in sens.snapshot() if m.tick > answered]
+        if not fresh:
+            time.sleep(0.0005)
+        for s in sorted({m.tick: m for m in fresh}.values(), key=lambda m: m.tick):
+            if (s.tick != answered + 1 and answered >= 0) or answered >= n - 1:
+                break  # a gap (wait for the republished tick), or done
             if hold is None:
                 hold = list(s.q)  # hold the first posture seen (commanding the measured one sags)
-            q = hold
-            pub.put(wire.encode(wire.Command(tick=s.tick, q_ref=list(q), reset_count=s.reset_count)))
+            # joining at tick k > 0 (the first ticks were sent before this client
+            # subscribed): a pipelined robot waits for the command of k-1 too
+            first = s.tick - min(2, s.tick) if answered < 0 else s.tick
+            for t in range(first, s.tick + 1):
+                pub.put(wire.encode(wire.Command(tick=t, q_ref=list(hold), reset_count=s.reset_count)))
             answered = s.tick
             got.append(s)
-        else:
-            time.sleep(0.0005)
     sens.sub.undeclare()
     pub.undeclare()
     return got, sens
@@ -47,7 +53,9 @@ def test_lockstep_client_drives_robot_and_control_ops():
         got, _ = drive(s, net, 400)
         wall = time.monotonic() - t0
         ticks = [m.tick for m in got]
-        assert ticks[:5] == [0, 1, 2, 3, 4] and ticks[-1] == 399  # no tick skipped
+        # no tick skipped (the client may join after tick 0 was sent: the robot
+        # republishes only its latest tick)
+        assert ticks[0] <= 1 and ticks == list(range(ticks[0], 400))
         assert wall < 30
 
         # control: status, push, terrain, reset, bad request
@@ -57,15 +65,19 @@ def test_lockstep_client_drives_robot_and_control_ops():
                 wire.SimControlReply,
             )
 
-        # the query may overtake the last command: wait for the step it triggers
+        # the query may overtake the last command: wait for the step it triggers;
+        # pipelined (the realistic plant's 1-tick delay) the robot is one tick
+        # ahead of the last answer: tick 400 needs only the command of 399
+        ahead = 1
         t_end = time.monotonic() + 5.0
         st = status()
-        while st.status.tick < 400 and time.monotonic() < t_end:
+        while st.status.tick < 400 + ahead and time.monotonic() < t_end:
             time.sleep(0.01)
             st = status()
-        assert st.ok and st.status.mode == "lockstep" and st.status.tick == 400
+        assert st.ok and st.status.mode == "lockstep" and st.status.tick == 400 + ahead
+        assert st.status.commands_applied == 400 and st.status.ticks_without_command == 0
         time.sleep(0.3)
-        assert status().status.tick == 400  # lockstep: no command, no step
+        assert status().status.tick == 400 + ahead  # lockstep: no command, no step
         r = wire.decode(
             query(
                 s,
@@ -137,3 +149,24 @@ def test_services_start_in_any_order_and_survive_restarts():
             wait_alive(s, net.keys.alive_sim, timeout=30)
             got, _ = drive(s, net, 5)
             assert got[0].tick == 0  # a fresh robot
+
+
+def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path):
+    """[sim] pipeline (default, with the realistic plant's 1-tick delay): the
+    emulator steps tick k while the controller answers it. The truth of a short
+    walk is bit for bit that of the sequential lockstep, tick by tick, and no
+    tick is skipped."""
+    from liptrack.lab.run import RunOptions, run_scenario
+
+    off = tmp_path / "sequential.toml"
+    off.write_text("[sim]\npipeline = false\n")
+    runs = {}
+    for name, cfg in (("pipelined", None), ("sequential", str(off))):
+        r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 2}, keep_data=True, config=cfg))
+        assert r.ok and not r.fell, (name, r.error)
+        runs[name] = {t.tick: t for t in r.data["truth"]}
+    a, b = runs["pipelined"], runs["sequential"]
+    common = sorted(set(a) & set(b))
+    assert len(common) > 1200 and common == list(range(common[0], common[-1] + 1))
+    for k in common:
+        assert a[k].base_pos == b[k].base_pos and a[k].com == b[k].com, k
