@@ -126,10 +126,14 @@ def emulator_cost(ticks: int = 2000) -> dict[str, Any]:
     }
 
 
-def lockstep_loop(steps: int = 4) -> dict[str, Any]:
+def lockstep_loop(steps: int = 4, record: bool = False) -> dict[str, Any]:
+    """A walk in lockstep (emulator and controller processes), optionally with
+    the recorder writing the session to a temporary MCAP file."""
     from liptrack.lab.run import RunOptions, run_scenario
 
-    r = run_scenario(RunOptions(scenario="walk", overrides={"steps": steps}))
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = str(Path(tmp) / "bench.mcap") if record else None
+        r = run_scenario(RunOptions(scenario="walk", overrides={"steps": steps}, record=rec))
     loop_ticks_per_s = r.realtime_factor / 0.005
     return {
         "ticks": r.ticks,
@@ -140,6 +144,7 @@ def lockstep_loop(steps: int = 4) -> dict[str, Any]:
         "error": r.error,
         "controller_compute_p50_ms": r.compute_p50_ms,
         "controller_compute_p99_ms": r.compute_p99_ms,
+        "recorder": record,
     }
 
 
@@ -366,6 +371,9 @@ def run_bench(
     out["lockstep"] = lockstep_loop(2 if short else 6)
     mj = out["emulator"]["mujoco_alone_ticks_per_s"]
     out["lockstep"]["ratio_to_mujoco_alone"] = out["lockstep"]["ticks_per_s"] / mj
+    step("lockstep loop + recorder", 0.5)
+    out["lockstep_with_recorder"] = lockstep_loop(2 if short else 6, record=True)
+    out["lockstep_with_recorder"]["ratio_to_mujoco_alone"] = out["lockstep_with_recorder"]["ticks_per_s"] / mj
     step("realtime", 0.6)
     out["realtime"] = realtime_run(2.0 if short else seconds)
     step("realtime + recorder + dashboard", 0.75)

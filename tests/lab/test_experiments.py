@@ -100,6 +100,7 @@ def test_bench_short_is_well_formed():
         "controller_compute": ["total_p50_ms", "total_p99_ms", "estimation_p99_ms", "ik_p99_ms", "budget_ms"],
         "emulator": ["emulator_tick_p50_ms", "mujoco_alone_per_tick_ms"],
         "lockstep": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
+        "lockstep_with_recorder": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
         "realtime": ["jitter_p99_ms", "latency_p50_ms", "latency_p99_ms", "late_ticks", "ticks_without_command"],
         "realtime_with_recorder_dashboard": ["jitter_p99_ms", "late_ticks", "ticks_without_command"],
         "zenoh_floor": ["round_trip_p50_ms", "round_trip_p99_ms"],
@@ -107,7 +108,8 @@ def test_bench_short_is_well_formed():
         for k in keys:
             v = b[section][k]
             assert isinstance(v, int | float) and np.isfinite(v), (section, k, v)
-    assert b["lockstep"]["ok"] is True
+    assert b["lockstep"]["ok"] is True and b["lockstep_with_recorder"]["ok"] is True
+    assert b["lockstep_with_recorder"]["recorder"] is True and b["lockstep"]["recorder"] is False
 
 
 def test_ankle_limit_follows_the_support_polygon_of_the_phase():
