@@ -50,8 +50,20 @@ def stop_on_signals() -> threading.Event:
     stop = threading.Event()
 
     def handler(signum: int, _frame: object) -> None:
-        log.info("signal %d: stopping", signum)
-        stop.set()
+        # The handler runs in the main thread between two bytecodes, possibly
+        # while that thread holds the event's lock (in stop.wait) or inside an
+        # earlier handler's stop.set(): setting it here could deadlock on the
+        # event's non-reentrant lock. Set it from a thread of its own instead.
+        # (Logging here could also meet the main thread inside a write.)
+        if stop.is_set():
+            return
+
+        def set_stop() -> None:
+            if not stop.is_set():
+                log.info("signal %d: stopping", signum)
+                stop.set()
+
+        threading.Thread(target=set_stop, name="stop-on-signal", daemon=True).start()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
