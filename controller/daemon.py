@@ -477,7 +477,6 @@ class ControllerService:
             "bad_messages": 0,
             "sensor_gaps": 0,
         }
-        self.last_cmd_bytes = b""
         self.last_sensor_wall = time.monotonic()
         self.tele_dropped = 0
         self.realtime_report: Any = None
@@ -695,9 +694,9 @@ class ControllerService:
                     fill = wire.encode(wire.Command(tick=t, q_ref=q_ref, reset_count=s.reset_count))
                     self.recent_cmds[t] = fill
                     self.pub_cmd.put(fill)
-            self.last_cmd_bytes = wire.encode(wire.Command(tick=s.tick, q_ref=q_ref, reset_count=s.reset_count))
-            self.pub_cmd.put(self.last_cmd_bytes)
-            self.recent_cmds[s.tick] = self.last_cmd_bytes
+            cmd_bytes = wire.encode(wire.Command(tick=s.tick, q_ref=q_ref, reset_count=s.reset_count))
+            self.pub_cmd.put(cmd_bytes)
+            self.recent_cmds[s.tick] = cmd_bytes
             while len(self.recent_cmds) > 4:
                 del self.recent_cmds[next(iter(self.recent_cmds))]
             latency = time.perf_counter() - t_arrival

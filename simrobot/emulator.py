@@ -45,6 +45,11 @@ class Push:
     force: np.ndarray
 
 
+def plant_delay_ticks(cfg: SimConfig) -> int:
+    """Ticks between a sensor tick and the physics its command drives (0 on the ideal plant)."""
+    return cfg.realistic.delay_ticks if cfg.plant == "realistic" else 0
+
+
 class Emulator:
     """One simulated robot.
 
@@ -62,7 +67,7 @@ class Emulator:
         self.substeps = cfg.substeps
         self.reset_count = reset_count
         self.realistic = cfg.plant == "realistic"
-        if not 0 <= lead <= (cfg.realistic.delay_ticks if self.realistic else 0):
+        if not 0 <= lead <= plant_delay_ticks(cfg):
             raise ValueError("lead must be in [0, the realistic plant's delay_ticks]")
         self.lead = lead
         self.physics_warnings = 0
@@ -114,11 +119,6 @@ class Emulator:
         self.omega0 = P.no_load_speeds(names, self.cfg.realistic.actuators)
         self._lo = np.empty(len(names))
         self._hi = np.empty(len(names))
-
-    @property
-    def delay_ticks(self) -> int:
-        """Ticks between a sensor tick and the physics its command drives (0 on the ideal plant)."""
-        return self.cfg.realistic.delay_ticks if self.realistic else 0
 
     @property
     def terrain(self) -> Terrain:

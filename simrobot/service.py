@@ -30,7 +30,7 @@ from liptrack import wire
 from liptrack.config import Config
 from liptrack.net import Fifo, Latest, open_session
 from liptrack.terrain_spec import parse_terrain
-from simrobot.emulator import Emulator, PhysicsError
+from simrobot.emulator import Emulator, PhysicsError, plant_delay_ticks
 
 log = logging.getLogger("simrobot")
 
@@ -50,7 +50,7 @@ class SimService:
         from simrobot.faults import FaultyLink, NetFaults
 
         faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
-        delay = cfg.sim.realistic.delay_ticks if cfg.sim.plant == "realistic" else 0
+        delay = plant_delay_ticks(cfg.sim)
         lockstep = cfg.sim.mode == "lockstep"
         self.pipelined = lockstep and cfg.sim.pipeline and delay >= 1 and not faults.active
         """Lockstep: tick k is stepped while the controller answers it (its command acts a tick later)."""
@@ -276,11 +276,6 @@ class SimService:
             return False
 
     # ----------------------------------------------------------------- loops
-    def _start_ticks(self) -> None:
-        """Tick 0's sensors (after a reset too). Every run starts from the answer
-        to tick 0, so a controller that joins late still starts at tick 0."""
-        self.publish_sensors()
-
     def _lead_ticks(self) -> bool:
         """Pipelined, on the first command: the ticks its physics does not need
         yet (the servos hold the stand posture). False if the physics diverged."""
@@ -297,14 +292,14 @@ class SimService:
         actuation delay makes them the same physics). While waiting, the
         latest sensors are republished every ``republish_s``."""
         self.announce_plant()
-        self._start_ticks()
+        self.publish_sensors()  # tick 0: every run starts from its answer
         self.maybe_status(force=True)
         last_pub = time.monotonic()
         while not stop.is_set():
             self.wake.wait(timeout=self.scfg.republish_s)
             self.wake.clear()
             if self.handle_requests():
-                self._start_ticks()
+                self.publish_sensors()  # reset: tick 0 again
                 last_pub = time.monotonic()
                 continue
             while not stop.is_set():
@@ -315,14 +310,14 @@ class SimService:
                 self.last_cmd_wall = now
                 self.set_state("running")
                 if not self._lead_ticks():
-                    self._start_ticks()
+                    self.publish_sensors()  # tick 0 again
                     break
                 self.emu.set_command(cmd.q_ref)
                 self.commands_applied += 1
                 if self.step():
                     self.publish_sensors()
                 else:  # diverged: the robot was reset
-                    self._start_ticks()
+                    self.publish_sensors()  # tick 0 again
                 last_pub = time.monotonic()
                 self.maybe_status()
             now = time.monotonic()
