@@ -90,7 +90,7 @@ class Core:
         self.state = "idle"
         self.reason: str | None = None
         self.state_t0 = 0  # tick when the state began
-        self.calib: list[tuple[np.ndarray, np.ndarray]] = []
+        self.calib: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.q_hold: np.ndarray | None = None
         self.pattern: Pattern | None = None
         self.k = 0
@@ -241,7 +241,7 @@ class Core:
         if st == "calibrating":
             assert self.q_hold is not None
             if tick - self.state_t0 >= n_cal // 3:  # skip the first third: the hold settles
-                self.calib.append((gyro, accel))
+                self.calib.append((gyro, accel, q))
             ref = self.ref_of(self.stand, 0, standing=True)
             elapsed = tick - self.state_t0
             if elapsed < n_cal:
@@ -250,8 +250,14 @@ class Core:
                 if elapsed == n_cal:
                     g = np.mean([x[0] for x in self.calib], axis=0)
                     a = np.mean([x[1] for x in self.calib], axis=0)
-                    self.stab.calibrate(g, a)
-                    self.event("calibrated", f"gyro bias {np.round(g, 4).tolist()} rad/s", gyro_bias=g.tolist())
+                    span_s = (len(self.calib) - 1) * self.dt
+                    b = self.stab.calibrate(g, a, self.calib[0][2], self.calib[-1][2], span_s)
+                    self.event(
+                        "calibrated",
+                        f"gyro bias {np.round(b, 4).tolist()} rad/s (mean rate {np.round(g, 4).tolist()}, "
+                        f"less the pelvis' settling {np.round(g - b, 4).tolist()})",
+                        gyro_bias=b.tolist(),
+                    )
                 r = min(1.0, (elapsed - n_cal + 1) / n_ramp)
                 r = r * r * (3 - 2 * r)
                 ref.joints = (1 - r) * self.q_hold + r * self.stand.joints[0]

@@ -37,9 +37,11 @@ from controller.com_zmp.tracking import (
 from controller.estimation.attitude_kf import (
     AttitudeParams,
     AttitudeState,
+    attitude_calibrated,
     attitude_init,
     attitude_predict,
     attitude_update,
+    kinematic_body_rate,
 )
 from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
 from controller.estimation.ground_frame import GroundFrame, ground_frame, relative
@@ -150,13 +152,41 @@ class Stabilizer:
     def reset(self) -> None:
         self.state = StabilizerState()
 
-    def calibrate(self, gyro_mean: np.ndarray, accel_mean: np.ndarray) -> None:
+    def calibrate(
+        self,
+        gyro_mean: np.ndarray,
+        accel_mean: np.ndarray,
+        q_first: np.ndarray | None = None,
+        q_last: np.ndarray | None = None,
+        duration_s: float = 0.0,
+    ) -> np.ndarray:
         """Start the attitude filter from a stretch of standing still: the mean
-        gyro reading is its bias, the mean accelerometer reading gives roll and pitch."""
-        att = attitude_init(np.asarray(accel_mean, dtype=float), self.att_params)
-        cov = att.cov.copy()
-        cov[3:, 3:] = np.eye(3) * 5e-4**2  # the mean of a still second pins the bias down
-        self.state.attitude = AttitudeState(att.rot, np.asarray(gyro_mean, dtype=float).copy(), cov)
+        gyro reading, less the pelvis' own rotation over the stretch, is its
+        bias; the mean accelerometer reading gives roll and pitch.
+
+        ``q_first``, ``q_last``: the encoders at both ends of the stretch
+        (``duration_s`` s apart). A servo-held robot settles into the posture
+        it holds, and the pelvis turns with it (1-2 mrad/s in pitch, in truth);
+        the encoders see that turn relative to the soles, which stand flat, so
+        it is taken out of the bias. Returns the bias, rad/s.
+        """
+        bias = np.asarray(gyro_mean, dtype=float).copy()
+        if q_first is not None and q_last is not None and duration_s > 0:
+            bias -= self.kinematic_rate(q_first, q_last, duration_s)
+        self.state.attitude = attitude_calibrated(bias, accel_mean, self.att_params)
+        return bias
+
+    def kinematic_rate(self, q_first: np.ndarray, q_last: np.ndarray, duration_s: float) -> np.ndarray:
+        """Mean angular rate (rad/s, pelvis frame) of the pelvis relative to the
+        soles between two encoder readings (the mean of both soles)."""
+        kin = self.kin
+        rates = []
+        for q in (q_first, q_last):
+            fr = kin.frames(kin.configuration(np.asarray(q, dtype=float)), with_com=False)
+            rates.append((fr.rot_r.T, fr.rot_l.T))  # pelvis in each sole (pelvis at identity)
+        w_r = kinematic_body_rate(rates[0][0], rates[1][0], duration_s)
+        w_l = kinematic_body_rate(rates[0][1], rates[1][1], duration_s)
+        return 0.5 * (w_r + w_l)
 
     # ------------------------------------------------------------ estimation
     def estimate(self, gyro: np.ndarray, accel: np.ndarray, acc_ground: np.ndarray | None, at_rest: bool) -> None:

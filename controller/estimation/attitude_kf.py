@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from liptrack.maths.rotations import exp_so3, inv3, rpy, rpy_of, skew
+from liptrack.maths.rotations import exp_so3, inv3, log_so3, rpy, rpy_of, skew
 
 G = 9.81
 
@@ -38,15 +38,26 @@ class AttitudeParams:
     """Gyro angle random walk, rad/sqrt(s) (noise density of the rate)."""
     bias_walk: float = 2e-5
     """Gyro bias random walk, rad/s per sqrt(s)."""
-    accel_dir_noise: float = 1.0
+    accel_dir_noise: float = 0.3
     """Std of the accelerometer's direction in motion, rad (walking
-    accelerations count as noise here)."""
-    accel_dir_noise_rest: float = 0.1
-    """Std of the accelerometer's direction at rest, rad."""
+    accelerations count as noise here, less the expected one the caller
+    gives). At 1.0 the walk was gyro-only, and a residual bias error of
+    ~2 mrad/s drifted the pitch by 10-20 mrad over a walk."""
+    accel_dir_noise_rest: float = 0.02
+    """Std of the accelerometer's direction at rest, rad. Small enough that
+    the 2 s of standing before a walk pin the gyro bias down (at 0.1 they
+    could not: the bias std after 2 s would be ~9 mrad/s)."""
     accel_dyn_gain: float = 4.0
     """Extra direction std per unit of | |a|/g - 1 |, rad."""
     init_angle_std: float = 0.05
     init_bias_std: float = 0.01
+    calib_bias_std: float = 3e-3
+    """Std of the gyro bias after calibration, rad/s. The calibration takes the
+    mean gyro rate of a stretch the robot is meant to hold still, but a
+    position-servoed robot that starts by holding its measured posture sags
+    into it for a second or two (1-2 mrad/s of pitch, in truth): pinning the
+    bias to that mean (5e-4) kept a 2 mrad/s error for the whole session,
+    which is why this is wide and the standing time refines it."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +85,24 @@ def attitude_init(accel: np.ndarray, params: AttitudeParams, yaw: float = 0.0) -
     # yaw is a free choice here: give it no uncertainty to absorb corrections
     P = np.diag([params.init_angle_std**2] * 2 + [1e-8] + [params.init_bias_std**2] * 3)
     return AttitudeState(rpy(roll, pitch, yaw), np.zeros(3), P)
+
+
+def attitude_calibrated(gyro_mean: np.ndarray, accel_mean: np.ndarray, params: AttitudeParams) -> AttitudeState:
+    """The filter's start after a stretch of standing still: roll and pitch
+    from the mean accelerometer reading, the mean gyro rate as the bias, with
+    the bias std ``calib_bias_std`` (the stretch may not have been still)."""
+    att = attitude_init(np.asarray(accel_mean, dtype=float), params)
+    cov = att.cov.copy()
+    cov[3:, 3:] = np.eye(3) * params.calib_bias_std**2
+    return AttitudeState(att.rot, np.asarray(gyro_mean, dtype=float).copy(), cov)
+
+
+def kinematic_body_rate(rot_pelvis_in_sole_0: np.ndarray, rot_pelvis_in_sole_1: np.ndarray, dt_s: float) -> np.ndarray:
+    """Mean angular rate (rad/s, pelvis frame) of the pelvis relative to a sole
+    over ``dt_s`` s, from the pelvis' rotation in the sole frame at both ends
+    (encoder kinematics). With the sole flat on the floor it is the pelvis'
+    rotation in the world: what a gyro measures, besides its bias."""
+    return log_so3(rot_pelvis_in_sole_0.T @ rot_pelvis_in_sole_1) / dt_s
 
 
 def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: AttitudeParams) -> AttitudeState:

@@ -129,14 +129,18 @@ def _minjerk(s: np.ndarray) -> np.ndarray:
     return s**3 * (10 - 15 * s + 6 * s * s)
 
 
-_BUMP_PEAK = (3 / 7) ** 3 * (4 / 7) ** 4
+_BUMP_PEAK = 0.5**6
 
 
 def _bump(s: np.ndarray) -> np.ndarray:
-    """Swing height profile s^3 (1 - s)^4 / peak: 0 at both ends with zero velocity
-    and acceleration, 1 at s = 3/7. The slower descent lands gently when the foot
-    meets the floor a little early."""
-    return s**3 * (1 - s) ** 4 / _BUMP_PEAK
+    """Swing height profile s^3 (1 - s)^3 / peak: 0 at both ends with zero velocity
+    and acceleration, 1 at s = 1/2. The descent mirrors the lift: with the slower
+    descent of s^3 (1 - s)^4 the sole skimmed the floor (within 0.5 mm of it for
+    the last 10 % of the swing, 90 ms), so the stance leg's servo sag of a few
+    tenths of a millimetre put it down that early, in single support by the
+    pattern: the CoP jumped between the feet and the foot landed ~2 cm off its
+    step, in truth."""
+    return s**3 * (1 - s) ** 3 / _BUMP_PEAK
 
 
 def _zmp_point(f: Footstep, gait: GaitParams) -> np.ndarray:

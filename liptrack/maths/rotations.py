@@ -121,6 +121,16 @@ def exp_so3(w: np.ndarray) -> np.ndarray:
     )
 
 
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector w (rad) of a rotation matrix, exp([w]x) = R (angles below pi)."""
+    c = max(-1.0, min(1.0, (float(R[0, 0] + R[1, 1] + R[2, 2]) - 1.0) / 2.0))
+    th = math.acos(c)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-9:
+        return 0.5 * v
+    return th / (2.0 * math.sin(th)) * v
+
+
 def inv3(M: np.ndarray) -> np.ndarray:
     """Inverse of a 3x3 matrix by cofactors (much faster than np.linalg.inv here)."""
     a, b, c = float(M[0, 0]), float(M[0, 1]), float(M[0, 2])

@@ -5,7 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from controller.estimation.attitude_kf import AttitudeParams, attitude_init, attitude_step
+from controller.estimation.attitude_kf import (
+    AttitudeParams,
+    attitude_init,
+    attitude_step,
+    kinematic_body_rate,
+)
 from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
 from controller.estimation.ground_frame import GroundFrame, GroundTrack, ground_frame, relative
 from controller.estimation.zmp_measure import FootSensorGeometry, foot_cop, sole_wrench, zmp_of_wrenches
@@ -166,3 +171,35 @@ def test_reframe_state():
     s = np.array([[0.3, 0.1], [0.2, 0.0]])
     out = reframe(s, np.array([0.3, 0.0]), math.pi / 2)
     assert np.allclose(out[0], [0.1, 0.0]) and np.allclose(out[1], [0.0, -0.2])
+
+
+def test_kinematic_body_rate_of_a_known_turn():
+    """The pelvis turned by 2 mrad in pitch and 1 mrad in roll (its own axes)
+    relative to the sole over 0.5 s: 4 and 2 mrad/s."""
+    R0 = rpy(0.01, -0.02, 0.3)
+    R1 = R0 @ exp_so3(np.array([0.001, 0.002, 0.0]))
+    assert kinematic_body_rate(R0, R1, 0.5) == pytest.approx([0.002, 0.004, 0.0], abs=1e-9)
+
+
+def test_calibration_takes_the_pelvis_settling_out_of_the_gyro_bias():
+    """Both ankles pitch by 1 mrad over 0.67 s while the robot holds its
+    posture (the legs above them turn with them, and so does the pelvis: a
+    1.5 mrad/s sag the gyro sees). The calibration's bias is the gyro's own,
+    not bias + sag."""
+    from controller.motion.kinematics import Kinematics
+    from controller.motion.pattern import default_stand_joints
+    from controller.stabilizer import Stabilizer
+    from liptrack import wire
+
+    kin = Kinematics()
+    stab = Stabilizer(kin, dt=DT)
+    q0 = default_stand_joints(kin)
+    q1 = q0.copy()
+    for name in ("r_ankle_pitch", "l_ankle_pitch"):
+        q1[wire.JOINT_NAMES.index(name)] += 0.001
+    bias = np.array([0.002, -0.001, 0.0015])
+    sag = stab.kinematic_rate(q0, q1, 0.67)
+    assert abs(sag[1]) == pytest.approx(0.001 / 0.67, rel=0.02)
+    got = stab.calibrate(bias + sag, np.array([0.0, 0.0, G]), q0, q1, 0.67)
+    assert got == pytest.approx(bias, abs=1e-6)
+    assert stab.state.attitude.bias == pytest.approx(bias, abs=1e-6)

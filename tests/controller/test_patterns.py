@@ -47,6 +47,23 @@ def test_support_phases_and_swing(patterns):
     assert abs(vz[i0]) < 1e-3 and abs(vz[i1 - 1]) < 5e-3
 
 
+def test_swing_sole_does_not_skim_the_floor(patterns):
+    """Each swing stays more than 0.5 mm above the floor until its last 6 %:
+    a servo-held stance leg sags by a few tenths of a millimetre, and a sole
+    that lingers just above the floor lands that early, in single support by
+    the pattern (the former s^3 (1 - s)^4 profile lingered for its last 10 %)."""
+    w = patterns["walk"]
+    for side, p in (("right", w.p_r), ("left", w.p_l)):
+        for f, t0, t1 in zip(w.footsteps, w.meta["lift_t"], w.meta["land_t"]):
+            if f.side != side:
+                continue
+            i0, i1 = int(round(t0 / w.dt)), int(round(t1 / w.dt))
+            z = p[i0:i1, 2]
+            s = (np.arange(i0, i1) * w.dt - t0) / (t1 - t0)
+            low = (z < 5e-4) & (s > 0.5)
+            assert not low.any() or s[low].min() > 0.94, (side, t0, s[low].min())
+
+
 def test_configurable_gait(kin):
     p = builtin("walk", kin, steps=3, step_length=0.1, step_period=0.9, foot_height=0.03, step_width=0.18)
     assert len(p.footsteps) == 3
