@@ -238,6 +238,13 @@ class Stabilizer:
             G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
         )
         at_rest = bool(np.hypot(*ref.com_vel[:2]) < 1e-3 and np.hypot(*acc_ref) < 1e-2)
+        if at_rest and st.com is not None and st.last_zmp is not None:
+            # the pattern stands still, but is the body still? The LIPM's CoM
+            # acceleration (last tick's estimate and measured ZMP) says whether
+            # it is being pushed or stepped (Fig. 9): then its accelerometer is no "up"
+            dx = float(st.com[0, 0] - st.last_zmp[0])
+            dy = float(st.com[0, 1] - st.last_zmp[1])
+            at_rest = self.omega**2 * math.hypot(dx, dy) < self.att_params.rest_acc_max
         self.estimate(gyro, accel, acc_ref, at_rest)
         assert st.attitude is not None
         R_b = st.attitude.rot

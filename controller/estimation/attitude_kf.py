@@ -49,6 +49,13 @@ class AttitudeParams:
     could not: the bias std after 2 s would be ~9 mrad/s)."""
     accel_dyn_gain: float = 4.0
     """Extra direction std per unit of | |a|/g - 1 |, rad."""
+    rest_acc_max: float = 0.03
+    """The body counts as at rest (while the pattern stands still) only while
+    the LIPM's CoM acceleration omega^2 |x - p| is below this, m/s^2 (a 3 mrad
+    tilt of "up"): a step response or a push moves a standing body, and an
+    accelerometer trusted then as "up" fed its acceleration into the attitude,
+    the chest posture loop and the realised ZMP (the step response's ZMP lag
+    fell from 33 ms to 20 ms, tests/controller/test_zmp_loop.py)."""
     init_angle_std: float = 0.05
     init_bias_std: float = 0.01
     calib_bias_std: float = 3e-3
