@@ -85,6 +85,7 @@ class StabilizerState:
     q_ik: np.ndarray | None = None
     landing: LandingState = field(default_factory=LandingState)
     last_zmp: np.ndarray | None = None
+    rest_acc_base: np.ndarray | None = None  # (2,) low-pass of the LIPM's CoM acceleration, m/s^2
     tick: int = 0
 
 
@@ -189,6 +190,32 @@ class Stabilizer:
         return 0.5 * (w_r + w_l)
 
     # ------------------------------------------------------------ estimation
+    def _body_still(self) -> bool:
+        """Whether the body is still, for the attitude filter (the pattern
+        standing still is not enough: Fig. 9's step response and pushes move
+        a standing body, and an accelerometer trusted as "up" then feeds that
+        acceleration into the attitude and the chest loop).
+
+        The LIPM's CoM acceleration a = omega^2 (x - p) (last tick's estimate
+        and measured ZMP) less its own 1 s low-pass: an attitude error
+        biases x by z_c times itself, slowly, and the low-pass takes that out,
+        so the test does not lock out the correction it is there to allow.
+        """
+        st = self.state
+        if st.com is None or st.last_zmp is None:
+            return True
+        p = self.att_params
+        w2 = self.omega**2
+        ax = w2 * float(st.com[0, 0] - st.last_zmp[0])
+        ay = w2 * float(st.com[0, 1] - st.last_zmp[1])
+        b = st.rest_acc_base
+        if b is None:
+            b = st.rest_acc_base = np.array([ax, ay])
+        k = self.dt / p.rest_baseline_s
+        b[0] += k * (ax - b[0])
+        b[1] += k * (ay - b[1])
+        return math.hypot(ax - b[0], ay - b[1]) < p.rest_acc_max
+
     def estimate(self, gyro: np.ndarray, accel: np.ndarray, acc_ground: np.ndarray | None, at_rest: bool) -> None:
         """Pelvis attitude: KF predict with the gyro, correct with the accelerometer.
 
@@ -238,14 +265,9 @@ class Stabilizer:
             G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
         )
         at_rest = bool(np.hypot(*ref.com_vel[:2]) < 1e-3 and np.hypot(*acc_ref) < 1e-2)
-        if at_rest and st.com is not None and st.last_zmp is not None:
-            # the pattern stands still, but is the body still? The LIPM's CoM
-            # acceleration (last tick's estimate and measured ZMP) says whether
-            # it is being pushed or stepped (Fig. 9): then its accelerometer is no "up"
-            dx = float(st.com[0, 0] - st.last_zmp[0])
-            dy = float(st.com[0, 1] - st.last_zmp[1])
-            at_rest = self.omega**2 * math.hypot(dx, dy) < self.att_params.rest_acc_max
-        self.estimate(gyro, accel, acc_ref, at_rest)
+        if not at_rest:
+            st.rest_acc_base = None  # restarts with the next stretch of standing
+        self.estimate(gyro, accel, acc_ref, at_rest and self._body_still())
         assert st.attitude is not None
         R_b = st.attitude.rot
         qm = kin.configuration(q, np.zeros(3), R_b)

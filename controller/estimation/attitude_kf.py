@@ -50,12 +50,14 @@ class AttitudeParams:
     accel_dyn_gain: float = 4.0
     """Extra direction std per unit of | |a|/g - 1 |, rad."""
     rest_acc_max: float = 0.03
-    """The body counts as at rest (while the pattern stands still) only while
-    the LIPM's CoM acceleration omega^2 |x - p| is below this, m/s^2 (a 3 mrad
-    tilt of "up"): a step response or a push moves a standing body, and an
-    accelerometer trusted then as "up" fed its acceleration into the attitude,
-    the chest posture loop and the realised ZMP (the step response's ZMP lag
-    fell from 33 ms to 20 ms, tests/controller/test_zmp_loop.py)."""
+    """While the pattern stands still, the body counts as at rest only while
+    its CoM acceleration (the LIPM's omega^2 (x - p), less its 1 s low-pass)
+    is below this, m/s^2 (a 3 mrad tilt of "up"). Trusted during Fig. 9's step
+    response, the accelerometer fed the body's acceleration into the attitude
+    and the chest loop (the ZMP lag fell from 33 to 20 ms,
+    tests/controller/test_zmp_loop.py)."""
+    rest_baseline_s: float = 1.0
+    """Time constant of that low-pass, s."""
     init_angle_std: float = 0.05
     init_bias_std: float = 0.01
     calib_bias_std: float = 3e-3
