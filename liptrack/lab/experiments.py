@@ -227,11 +227,48 @@ def analyse_step_axis(
     tt = ts[after] - t_applied
     fit = fit_step_response(tt, x[after] - x0, p[after] - p0, kp, kd, paux)
     fit["step_applied_after_s"] = t_applied - t_step
+    fit.update(_loop_figures(tele, tr, tt_, ts, t_applied, i))
     fit["at_bounds"] = bool(_at_bound(fit["T_p_s"], TP_BOUNDS))
     fit["damped_at_bounds"] = bool(
         _at_bound(fit["T_p_damped_s"], TP_BOUNDS) or _at_bound(fit["k_d_realised_s"], KD_BOUNDS)
     )
     return fit, {"t": tt, "x": x[after] - x0, "v": v[after], "p": p[after] - p0}
+
+
+def _loop_figures(
+    tele: list[wire.Telemetry], tr: list[wire.Truth], t_tele: np.ndarray, t_truth: np.ndarray, t_applied: float, i: int
+) -> dict[str, float | None]:
+    """The loops inside the step response, each on its own (issue 17):
+
+    * eq. (22) alone: the lag from p^d* (telemetry) to the truth centre of
+      pressure, from 0.2 s before the step for 1.5 s (``zmp_lag_*``);
+    * the force difference loop of eq. (18): how far the target difference of
+      the vertical foot forces f_Lz - f_Rz (eqs. 4-5, 7) and the measured one
+      moved, from the 0.5 s before the step to the last second
+      (``est_force_diff_*``: the controller's F/T sensors, not truth).
+    """
+    by_tick = {m.tick: m for m in tele}
+    win = [(m, by_tick.get(m.tick)) for m, t in zip(tr, t_truth) if t_applied - 0.2 <= t < t_applied + 1.5]
+    win = [(m, e) for m, e in win if e is not None]
+    out: dict[str, float | None] = {"zmp_lag_T_s": None, "zmp_lag_delay_s": None, "zmp_lag_fit_rms_m": None}
+    if len(win) > 50:
+        f = fit_zmp_lag(np.array([e.zmp_mod[i] for _, e in win]), np.array([m.cop[i] for m, _ in win]))  # type: ignore[index]
+        out.update(zmp_lag_T_s=f["T_p_s"], zmp_lag_delay_s=f["delay_s"], zmp_lag_fit_rms_m=f["fit_rms_m"])
+
+    def diff(sel: np.ndarray, target: bool) -> float | None:
+        v = [
+            (m.f_ref_l[2] - m.f_ref_r[2]) if target else (m.f_l[2] - m.f_r[2])
+            for m, ok in zip(tele, sel)
+            if ok and m.f_ref_l is not None and m.f_ref_r is not None
+        ]
+        return float(np.mean(v)) if v else None
+
+    before = (t_tele > t_applied - 0.5) & (t_tele < t_applied)
+    late = t_tele >= t_tele.max() - 1.0
+    for key, target in (("est_force_diff_target_step_n", True), ("est_force_diff_realised_step_n", False)):
+        a, b = diff(before, target), diff(late, target)
+        out[key] = None if a is None or b is None else b - a
+    return out
 
 
 def identified_t_p(figs: dict[str, Any]) -> tuple[float | None, str]:

@@ -156,3 +156,38 @@ def test_terrain_map_covers_both_slopes_and_tiles_and_renders(tmp_path):
     assert "| cross:-6 | 1/2 | 4 | 0.50 |" in md and "seeds 3-4" in md
     plot(figs, tmp_path / "t.png")
     assert (tmp_path / "t.png").stat().st_size > 10000
+
+
+def test_loop_figures_identify_a_known_lag_and_force_steps():
+    """Synthetic step response: the truth CoP follows p^d* as a 40 ms lag; the
+    target force difference f_Lz - f_Rz steps by -150 N and the measured one
+    by +100 N (as the standing robot's did, measured: the opposite way). The
+    figures give back the lag and both steps, with their signs."""
+    import math
+
+    from wire_samples import sample
+
+    from liptrack import wire
+    from liptrack.lab.experiments import _loop_figures
+
+    dt, n, k_step = 0.005, 800, 400
+    tele, trs, p = [], [], 0.0
+    for k in range(n):
+        after = k >= k_step
+        pd = -0.02 if after else 0.0
+        p += (pd - p) * (1 - math.exp(-dt / 0.04))
+        m = sample(wire.Telemetry)
+        m.tick, m.zmp_mod = k, [0.0, pd]
+        d_ref, d_meas = (75.0, -50.0) if after else (0.0, 0.0)
+        m.f_ref_r, m.f_ref_l = [0.0, 0.0, 210.0 + d_ref], [0.0, 0.0, 210.0 - d_ref]
+        m.f_r, m.f_l = [0.0, 0.0, 210.0 + d_meas], [0.0, 0.0, 210.0 - d_meas]
+        tele.append(m)
+        tr = sample(wire.Truth)
+        tr.tick, tr.cop = k, [0.0, p]
+        trs.append(tr)
+    t = np.arange(n) * dt
+    f = _loop_figures(tele, trs, t, t, k_step * dt, 1)
+    assert f["zmp_lag_T_s"] + f["zmp_lag_delay_s"] == pytest.approx(0.04, abs=0.006)
+    assert f["zmp_lag_fit_rms_m"] < 5e-4
+    assert f["est_force_diff_target_step_n"] == pytest.approx(-150.0)
+    assert f["est_force_diff_realised_step_n"] == pytest.approx(100.0)
