@@ -203,3 +203,21 @@ def test_calibration_takes_the_pelvis_settling_out_of_the_gyro_bias():
     got = stab.calibrate(bias + sag, np.array([0.0, 0.0, G]), q0, q1, 0.67)
     assert got == pytest.approx(bias, abs=1e-6)
     assert stab.state.attitude.bias == pytest.approx(bias, abs=1e-6)
+
+
+def test_body_still_ignores_a_slow_offset_but_sees_an_acceleration():
+    """The attitude filter's "at rest" test: a constant offset between the CoM
+    estimate and the measured ZMP (what an attitude error of 5 mrad puts
+    there) passes once its 1 s low-pass has caught up; a 2 cm step of the ZMP
+    (Fig. 9's step response: 0.23 m/s^2 of CoM acceleration) does not."""
+    from controller.motion.kinematics import Kinematics
+    from controller.stabilizer import Stabilizer
+
+    stab = Stabilizer(Kinematics(), dt=DT)
+    st = stab.state
+    st.com = np.array([[0.87 * 0.005, 0.0], [0.0, 0.0]])  # 5 mrad of tilt error, as a CoM offset
+    st.last_zmp = np.zeros(2)
+    still = [stab._body_still() for _ in range(int(4.0 / DT))]
+    assert all(still[-100:])
+    st.last_zmp = np.array([-0.02, 0.0])
+    assert not stab._body_still()
