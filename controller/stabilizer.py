@@ -181,20 +181,19 @@ class Stabilizer:
         """Mean angular rate (rad/s, pelvis frame) of the pelvis relative to the
         soles between two encoder readings (the mean of both soles)."""
         kin = self.kin
-        rates = []
-        for q in (q_first, q_last):
-            fr = kin.frames(kin.configuration(np.asarray(q, dtype=float)), with_com=False)
-            rates.append((fr.rot_r.T, fr.rot_l.T))  # pelvis in each sole (pelvis at identity)
-        w_r = kinematic_body_rate(rates[0][0], rates[1][0], duration_s)
-        w_l = kinematic_body_rate(rates[0][1], rates[1][1], duration_s)
+        f0 = kin.frames(kin.configuration(np.asarray(q_first, dtype=float)), with_com=False)
+        f1 = kin.frames(kin.configuration(np.asarray(q_last, dtype=float)), with_com=False)
+        # pelvis at identity: the pelvis in each sole is the sole's rotation transposed
+        w_r = kinematic_body_rate(f0.rot_r.T, f1.rot_r.T, duration_s)
+        w_l = kinematic_body_rate(f0.rot_l.T, f1.rot_l.T, duration_s)
         return 0.5 * (w_r + w_l)
 
     # ------------------------------------------------------------ estimation
-    def _body_still(self) -> bool:
-        """Whether the body is still, for the attitude filter (the pattern
-        standing still is not enough: Fig. 9's step response and pushes move
-        a standing body, and an accelerometer trusted as "up" then feeds that
-        acceleration into the attitude and the chest loop).
+    def _body_still(self, pattern_still: bool) -> bool:
+        """Whether the body is at rest, for the attitude filter: the pattern
+        stands still (``pattern_still``) and so does the body (Fig. 9's step
+        response and pushes move a standing body, and an accelerometer trusted
+        as "up" then feeds that acceleration into the attitude and the chest loop).
 
         The LIPM's CoM acceleration a = omega^2 (x - p) (last tick's estimate
         and measured ZMP) less its own 1 s low-pass: an attitude error
@@ -202,6 +201,9 @@ class Stabilizer:
         so the test does not lock out the correction it is there to allow.
         """
         st = self.state
+        if not pattern_still:
+            st.rest_acc_base = None  # restarts with the next stretch of standing
+            return False
         if st.com is None or st.last_zmp is None:
             return True
         p = self.att_params
@@ -265,9 +267,7 @@ class Stabilizer:
             G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
         )
         at_rest = bool(np.hypot(*ref.com_vel[:2]) < 1e-3 and np.hypot(*acc_ref) < 1e-2)
-        if not at_rest:
-            st.rest_acc_base = None  # restarts with the next stretch of standing
-        self.estimate(gyro, accel, acc_ref, at_rest and self._body_still())
+        self.estimate(gyro, accel, acc_ref, self._body_still(at_rest))
         assert st.attitude is not None
         R_b = st.attitude.rot
         qm = kin.configuration(q, np.zeros(3), R_b)

@@ -255,19 +255,14 @@ def _loop_figures(
         f = fit_zmp_lag(np.array([e.zmp_mod[i] for _, e in win]), np.array([m.cop[i] for m, _ in win]))  # type: ignore[index]
         out.update(zmp_lag_T_s=f["T_p_s"], zmp_lag_delay_s=f["delay_s"], zmp_lag_fit_rms_m=f["fit_rms_m"])
 
-    def diff(sel: np.ndarray, target: bool) -> float | None:
-        v = [
-            (m.f_ref_l[2] - m.f_ref_r[2]) if target else (m.f_l[2] - m.f_r[2])
-            for m, ok in zip(tele, sel)
-            if ok and m.f_ref_l is not None and m.f_ref_r is not None
-        ]
-        return float(np.mean(v)) if v else None
-
-    before = (t_tele > t_applied - 0.5) & (t_tele < t_applied)
-    late = t_tele >= t_tele.max() - 1.0
-    for key, target in (("est_force_diff_target_step_n", True), ("est_force_diff_realised_step_n", False)):
-        a, b = diff(before, target), diff(late, target)
-        out[key] = None if a is None or b is None else b - a
+    # f_Lz - f_Rz, target and measured, on the ticks that have a target (double support)
+    has = np.array([m.f_ref_l is not None and m.f_ref_r is not None for m in tele])
+    target = np.array([m.f_ref_l[2] - m.f_ref_r[2] if h else np.nan for m, h in zip(tele, has)])  # type: ignore[index]
+    measured = np.array([m.f_l[2] - m.f_r[2] for m in tele])
+    before = has & (t_tele > t_applied - 0.5) & (t_tele < t_applied)
+    late = has & (t_tele >= t_tele.max() - 1.0)
+    for key, v in (("est_force_diff_target_step_n", target), ("est_force_diff_realised_step_n", measured)):
+        out[key] = float(v[late].mean() - v[before].mean()) if before.any() and late.any() else None
     return out
 
 

@@ -14,7 +14,7 @@ from controller.estimation.attitude_kf import (
 from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
 from controller.estimation.ground_frame import GroundFrame, GroundTrack, ground_frame, relative
 from controller.estimation.zmp_measure import FootSensorGeometry, foot_cop, sole_wrench, zmp_of_wrenches
-from liptrack.maths.rotations import exp_so3, rot_z, rpy, rpy_of
+from liptrack.maths.rotations import exp_so3, log_so3, rot_z, rpy, rpy_of
 
 DT = 0.005
 G = 9.81
@@ -63,7 +63,7 @@ def test_kf_tracks_a_tilting_body_with_horizontal_accelerations(hint):
         roll = 0.1 * math.sin(2 * math.pi * 1.0 * t)
         pitch = 0.06 * math.sin(2 * math.pi * 0.7 * t + 0.5)
         R_next = rpy(roll, pitch, 0.2 * t)
-        w = _log(R.T @ R_next) / DT
+        w = log_so3(R.T @ R_next) / DT
         acc_world = np.array([0.8 * math.sin(2 * math.pi * 0.9 * t), 0.5 * math.sin(2 * math.pi * 0.45 * t), 0.0])
         gyro, acc = imu_reading(R_next, w, acc_world)
         s = attitude_step(
@@ -80,17 +80,9 @@ def test_kf_tracks_a_tilting_body_with_horizontal_accelerations(hint):
         assert np.mean(errs) < 0.01
 
 
-def _log(R):
-    c = (np.trace(R) - 1) / 2
-    th = math.acos(max(-1.0, min(1.0, c)))
-    if th < 1e-12:
-        return np.zeros(3)
-    return th / (2 * math.sin(th)) * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-
-
 def test_exp_log_roundtrip():
     w = np.array([0.3, -0.2, 0.1])
-    assert np.allclose(_log(exp_so3(w)), w)
+    assert np.allclose(log_so3(exp_so3(w)), w)
 
 
 def test_ground_frame_single_and_double_support():
@@ -217,7 +209,7 @@ def test_body_still_ignores_a_slow_offset_but_sees_an_acceleration():
     st = stab.state
     st.com = np.array([[0.87 * 0.005, 0.0], [0.0, 0.0]])  # 5 mrad of tilt error, as a CoM offset
     st.last_zmp = np.zeros(2)
-    still = [stab._body_still() for _ in range(int(4.0 / DT))]
+    still = [stab._body_still(True) for _ in range(int(4.0 / DT))]
     assert all(still[-100:])
     st.last_zmp = np.array([-0.02, 0.0])
-    assert not stab._body_still()
+    assert not stab._body_still(True)
