@@ -48,6 +48,7 @@ def setup_logging(verbose: int = 0) -> None:
 def stop_on_signals() -> threading.Event:
     """An event set by SIGINT or SIGTERM (the services poll it)."""
     stop = threading.Event()
+    fired: list[int] = []
 
     def handler(signum: int, _frame: object) -> None:
         # The handler runs in the main thread between two bytecodes, possibly
@@ -55,8 +56,13 @@ def stop_on_signals() -> threading.Event:
         # earlier handler's stop.set(): setting it here could deadlock on the
         # event's non-reentrant lock. Set it from a thread of its own instead.
         # (Logging here could also meet the main thread inside a write.)
-        if stop.is_set():
+        # A burst of signals runs handlers nested in this one, at its own
+        # bytecodes: the first claims the stop at once with a plain flag, so
+        # the others return before they start threads of their own (they did,
+        # up to a RecursionError, while the first one's thread was starting).
+        if fired or stop.is_set():
             return
+        fired.append(signum)
 
         def set_stop() -> None:
             if not stop.is_set():

@@ -45,6 +45,14 @@ class Push:
     force: np.ndarray
 
 
+def as_slice(idx: list[int] | np.ndarray) -> slice | np.ndarray:
+    """``idx`` as a slice if its indices run on by one, else as an index array."""
+    a = np.asarray(idx, dtype=int)
+    if len(a) and np.all(np.diff(a) == 1):
+        return slice(int(a[0]), int(a[-1]) + 1)
+    return a
+
+
 def plant_delay_ticks(cfg: SimConfig) -> int:
     """Ticks between a sensor tick and the physics its command drives (0 on the ideal plant)."""
     return cfg.realistic.delay_ticks if cfg.plant == "realistic" else 0
@@ -115,10 +123,14 @@ class Emulator:
         self.sole_site = {s: m.site(C.SOLE_SITES[s]).id for s in C.SIDES}
         self.key_stand = m.key(C.STAND_KEYFRAME).id
         self._cf = np.zeros(6)
+        self._side_of_sole = {g: s for s, g in self.sole_geom.items()}
         self.tau_max = m.actuator_forcerange[self.act, 1].copy()
         self.omega0 = P.no_load_speeds(names, self.cfg.realistic.actuators)
-        self._lo = np.empty(len(names))
-        self._hi = np.empty(len(names))
+        # the per-substep paths index with slices where the indices run on
+        # (views, no copies); the tick runs 5 substeps
+        self._act = as_slice(self.act)
+        self._vadr = as_slice(self.vadr)
+        self._torque_limits = P.TorqueSpeedLimits(self.tau_max, self.omega0)
 
     @property
     def terrain(self) -> Terrain:
@@ -169,11 +181,11 @@ class Emulator:
             def idx(sl: slice) -> list[int]:
                 return list(range(sl.start, sl.stop))
 
-            self._imu_idx = np.array(idx(self.s_gyro) + idx(self.s_accel))
+            self._imu_idx = as_slice(idx(self.s_gyro) + idx(self.s_accel))
             ft: list[int] = []
             for side in C.SIDES:
                 ft += idx(self.s_force[side]) + idx(self.s_torque[side])
-            self._ft_idx = np.array(ft)
+            self._ft_idx = as_slice(ft)
             self._sample_sensors()
             self.q_prev: np.ndarray | None = None
         for p in self.cfg.pushes:
@@ -218,7 +230,7 @@ class Emulator:
         """Advance one control tick. Raises PhysicsError on a MuJoCo instability."""
         m, d = self.model, self.data
         real = self.realistic
-        d.ctrl[self.act] = self.delay.push(self.q_ref) if real else self.q_ref
+        d.ctrl[self._act] = self.delay.push(self.q_ref) if real else self.q_ref
         torque_speed = real and self.cfg.realistic.actuators.torque_speed
         t0 = time.perf_counter()
         h = m.opt.timestep
@@ -227,9 +239,8 @@ class Emulator:
             if self.pushes:
                 d.xfrc_applied[self.pelvis, :3] = self.push_force(t)
             if torque_speed:
-                P.torque_speed_range(d.qvel[self.vadr], self.tau_max, self.omega0, self._lo, self._hi)
-                m.actuator_forcerange[self.act, 0] = self._lo
-                m.actuator_forcerange[self.act, 1] = self._hi
+                lim = self._torque_limits.at(d.qvel[self._vadr])
+                m.actuator_forcerange[self._act] = lim
             mujoco.mj_step(m, d)
             if real:
                 self._sample_sensors()
@@ -342,32 +353,41 @@ class Emulator:
     def truth(self) -> wire.Truth:
         """Ground truth for logs and evaluation (never for the controller)."""
         m, d = self.model, self.data
-        grf = np.zeros(3)
-        fz_sum = 0.0
-        cop_num = np.zeros(2)
+        gx = gy = gz = 0.0  # ground reaction force on the robot, world (N)
+        fz_sum = cx = cy = 0.0
         contact = {"r": False, "l": False}
-        sole_of = {g: s for s, g in self.sole_geom.items()}
+        sole_of = self._side_of_sole
         ground = self.ground_geoms
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1_ground = c.geom1 in ground
-            if not g1_ground and c.geom2 not in ground:
+        cf = self._cf
+        con = d.contact
+        # plain floats: a few contacts, where numpy's per-call cost dominates
+        for i, (g1, g2, fr, pos) in enumerate(
+            zip(con.geom1.tolist(), con.geom2.tolist(), con.frame.tolist(), con.pos.tolist())
+        ):
+            g1_ground = g1 in ground
+            if not g1_ground and g2 not in ground:
                 continue
-            mujoco.mj_contactForce(m, d, i, self._cf)
-            # contact frame -> world; the force acts on geom2 by geom1
-            frame = c.frame.reshape(3, 3)
-            f_world = frame.T @ self._cf[:3]
-            if not g1_ground:  # the ground is geom2: reaction on the robot flips
-                f_world = -f_world
-            other = c.geom2 if g1_ground else c.geom1
-            s = sole_of.get(other)
+            mujoco.mj_contactForce(m, d, i, cf)
+            f0, f1, f2, _, _, _ = cf.tolist()
+            # contact frame -> world (the frame's rows are its axes); the force
+            # acts on geom2 by geom1: where the ground is geom2, the reaction
+            # on the robot flips
+            sign = 1.0 if g1_ground else -1.0
+            fx = sign * (fr[0] * f0 + fr[3] * f1 + fr[6] * f2)
+            fy = sign * (fr[1] * f0 + fr[4] * f1 + fr[7] * f2)
+            fz = sign * (fr[2] * f0 + fr[5] * f1 + fr[8] * f2)
+            s = sole_of.get(g2 if g1_ground else g1)
             if s is not None:
                 contact[s] = True
-            grf += f_world
-            if f_world[2] > 0:
-                fz_sum += f_world[2]
-                cop_num += f_world[2] * c.pos[:2]
-        cop = (cop_num / fz_sum).tolist() if fz_sum > 1e-6 else None
+            gx += fx
+            gy += fy
+            gz += fz
+            if fz > 0:
+                fz_sum += fz
+                cx += fz * pos[0]
+                cy += fz * pos[1]
+        grf = [gx, gy, gz]
+        cop = [cx / fz_sum, cy / fz_sum] if fz_sum > 1e-6 else None
         com = d.subtree_com[0]
         # subtree linear velocity of the root = CoM velocity (needs mj_subtreeVel)
         mujoco.mj_subtreeVel(m, d)
@@ -387,7 +407,7 @@ class Emulator:
             com=com.tolist(),
             com_vel=com_vel.tolist(),
             cop=cop,
-            grf=grf.tolist(),
+            grf=grf,
             contact_r=contact["r"],
             contact_l=contact["l"],
             sole_pos_r=sole["r"][0],

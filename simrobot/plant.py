@@ -51,24 +51,42 @@ class CommandDelay:
         return self._q.popleft()
 
 
-def torque_speed_range(
-    dq: np.ndarray, tau_max: np.ndarray, omega0: np.ndarray, out_lo: np.ndarray, out_hi: np.ndarray
-) -> None:
-    """The torque a motor can give at joint speed ``dq`` (rad/s), into ``out_lo``, ``out_hi`` (N m).
+class TorqueSpeedLimits:
+    """The torque the motors can give at joint speeds ``dq`` (rad/s).
 
     In the direction of motion the torque falls linearly from ``tau_max`` at
     standstill to zero at the no-load speed ``omega0``; against the motion
     (braking) the full ``tau_max`` is available. So ``|dq|`` cannot exceed
     ``omega0`` under the motor's own power.
+
+    ``at(dq)`` gives an ``(n, 2)`` array of (lower, upper) limits (N m), the
+    layout of MuJoCo's ``actuator_forcerange``, without allocating (it runs
+    every physics step). With ``r = dq / omega0``, the upper limit is
+    ``tau_max * clip(1 - r, 0, 1)`` and the lower ``-tau_max * clip(1 + r, 0,
+    1)``. The array is reused: copy it to keep it.
     """
-    # the available fraction falls with speed; it applies to the side of the motion only
-    frac = 1.0 - np.abs(dq) / omega0
-    np.maximum(frac, 0.0, out=frac)
-    pos = dq > 0.0
-    np.multiply(tau_max, np.where(pos, frac, 1.0), out=out_hi)
-    np.multiply(tau_max, np.where(pos, 1.0, frac), out=out_lo)
-    np.negative(out_lo, out=out_lo)
-    # dq == 0: full torque both ways (frac is 1 there)
+
+    def __init__(self, tau_max: np.ndarray, omega0: np.ndarray) -> None:
+        self.tau_max = np.asarray(tau_max, dtype=float).copy()
+        self.neg_tau_max = -self.tau_max
+        self.omega0 = np.asarray(omega0, dtype=float).copy()
+        self._r = np.empty_like(self.tau_max)
+        self.out = np.empty((len(self.tau_max), 2))
+
+    def at(self, dq: np.ndarray) -> np.ndarray:
+        r, out = self._r, self.out
+        lo, hi = out[:, 0], out[:, 1]
+        np.divide(dq, self.omega0, out=r)
+        # np.clip's Python wrapper costs more than the two ufuncs
+        np.subtract(1.0, r, out=hi)
+        np.maximum(hi, 0.0, out=hi)
+        np.minimum(hi, 1.0, out=hi)
+        np.multiply(hi, self.tau_max, out=hi)
+        np.add(1.0, r, out=lo)
+        np.maximum(lo, 0.0, out=lo)
+        np.minimum(lo, 1.0, out=lo)
+        np.multiply(lo, self.neg_tau_max, out=lo)
+        return out
 
 
 def no_load_speeds(joint_names: tuple[str, ...], cfg: ActuatorModelConfig) -> np.ndarray:
@@ -204,6 +222,7 @@ class SensorPipe:
         self.a = 1.0 - math.exp(-2.0 * math.pi * bandwidth_hz * step_s) if bandwidth_hz > 0 else 1.0
         self.lag = int(round(latency_s / step_s))
         self.y = np.zeros(dim)
+        self._tmp = np.zeros(dim)
         self._ring = np.zeros((self.lag + 1, dim))
         self._n = self.lag + 1
         self._i = 0
@@ -221,7 +240,10 @@ class SensorPipe:
         if self.a == 1.0:
             y[:] = x
         else:
-            y += self.a * (x - y)
+            tmp = self._tmp
+            np.subtract(x, y, out=tmp)
+            tmp *= self.a
+            y += tmp
         self._i = self._i + 1 if self._i + 1 < self._n else 0
         self._ring[self._i] = y
 

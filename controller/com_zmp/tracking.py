@@ -3,8 +3,9 @@
     u = p^d* = K (x^d - x) + p^d,   K := [k1, k2, k3]          (26)
     d/dt dx = (A - B K) dx                                     (27)
 
-K comes from pole placement on (A, B) of eq. (25) (scipy's place_poles). The
-paper's poles are (-13, -3, -omega_c), omega_c = sqrt(g / z_c).
+K comes from pole placement on (A, B) of eq. (25), by Ackermann's formula (one
+input, three states). The paper's poles are (-13, -3, -omega_c), omega_c =
+sqrt(g / z_c).
 
     p^d* = p^d - k_p (x - x^d) - k_d x' - p_aux               (24)
 
@@ -18,7 +19,6 @@ import cmath
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.signal import place_poles
 
 from controller.com_zmp.lipm import G, lipm_matrices, omega
 
@@ -76,12 +76,37 @@ def tracking_gains(z_c: float, t_p: float, poles: Sequence[complex], g: float = 
     check_poles(poles)
     A, B = lipm_matrices(z_c, t_p, g)
     try:
-        res = place_poles(A, B, np.asarray(poles, dtype=complex))
-    except ValueError as e:
+        K = ackermann(A, B, poles)
+    except np.linalg.LinAlgError as e:
         raise GainError(f"cannot place poles {[_fmt(p) for p in poles]}: {e}") from None
-    K = np.real_if_close(res.gain_matrix).reshape(3).astype(float)
     check_gains(K, z_c, t_p, g)
     return K
+
+
+def ackermann(A: np.ndarray, B: np.ndarray, poles: Sequence[complex]) -> np.ndarray:
+    """K (n,) with eig(A - B K) = ``poles``, for one input (B of shape (n, 1)).
+
+    Ackermann's formula: K = [0 ... 0 1] C^-1 phi(A), with C = [B, AB, ...,
+    A^(n-1) B] the controllability matrix and phi the polynomial whose roots
+    are the poles. Raises LinAlgError if (A, B) is not controllable.
+    """
+    n = A.shape[0]
+    b = np.asarray(B, dtype=float).reshape(n)
+    cols = [b]
+    for _ in range(n - 1):
+        cols.append(A @ cols[-1])
+    C = np.column_stack(cols)
+    if np.linalg.cond(C) > 1e12:
+        raise np.linalg.LinAlgError("(A, B) is not controllable")
+    coeffs = np.real_if_close(np.poly(np.asarray(poles, dtype=complex)))
+    if np.iscomplexobj(coeffs):
+        raise np.linalg.LinAlgError("complex poles must come with their conjugates")
+    phi = np.zeros_like(A, dtype=float)
+    for c in coeffs:  # Horner: phi(A) = (((A + c1) A + c2) A + ...)
+        phi = phi @ A + c * np.eye(n)
+    e_n = np.zeros(n)
+    e_n[-1] = 1.0
+    return np.linalg.solve(C.T, e_n) @ phi
 
 
 def closed_loop_poles(K: Sequence[float], z_c: float, t_p: float, g: float = G) -> np.ndarray:

@@ -60,6 +60,12 @@ LIVELINESS_SCHEMA = {
 
 BACKLOG_WARN = 2000
 """Messages waiting for the writer (about 2 s of a session) at which the recorder warns."""
+CHANNEL_CAPACITY = 100_000
+"""Messages the subscriber's channel holds before Zenoh's receiving thread waits for the writer."""
+DRAIN_MAX = 5 * BACKLOG_WARN
+"""Messages written before the loop looks at anything else."""
+POLL_S = 0.002
+"""Sleep when the channel is empty, s: the resolution of the log times."""
 
 
 class RecorderError(RuntimeError):
@@ -107,7 +113,13 @@ class SessionWriter:
             from liptrack.session.scene import SceneBuilder
 
             self.scene = SceneBuilder()
-            self._decoders = {t: msgspec.json.Decoder(t) for t in (wire.Sensors, wire.Truth, wire.Telemetry)}
+            self._scene_topics = {
+                "sim/sensors": wire.Sensors,
+                "sim/truth": wire.Truth,
+                "ctrl/telemetry": wire.Telemetry,
+            }
+            self._decoders = {t: msgspec.json.Decoder(t) for t in self._scene_topics.values()}
+            self._scene_raw: dict[type, bytes | None] = dict.fromkeys(self._decoders)
 
     # --------------------------------------------------------------- schema
     def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
@@ -163,16 +175,23 @@ class SessionWriter:
 
     def _scene(self, it: Item) -> None:
         rel = it.key[len(self.ns) :] if it.key.startswith(self.ns) else it.key
-        t = {"sim/sensors": wire.Sensors, "sim/truth": wire.Truth, "ctrl/telemetry": wire.Telemetry}.get(rel)
+        t = self._scene_topics.get(rel)
         if t is None:
             return
-        try:
-            self.scene.update(self._decoders[t].decode(it.data))
-        except (msgspec.DecodeError, msgspec.ValidationError):
-            return
+        # the scene shows the latest of each: keep the bytes, decode only when
+        # a scene is built (a few times a second, not three messages a tick)
+        self._scene_raw[t] = it.data
         if t is not wire.Sensors or it.log_ns - self.last_scene_ns < self.scene_period_ns:
             return
         self.last_scene_ns = it.log_ns
+        for typ, raw in self._scene_raw.items():
+            if raw is None:
+                continue
+            self._scene_raw[typ] = None
+            try:
+                self.scene.update(self._decoders[typ].decode(raw))
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                continue
         sc = self.scene.build()
         if sc is None:
             return
@@ -262,11 +281,28 @@ def main(
     sw.attach("robot.xml", "application/xml", C.ROBOT_XML.read_bytes())
     log.info("recording %s to %s", keys.ns, path)
 
-    def on_sample(sample: zenoh.Sample) -> None:
-        now = time.time_ns()
+    def item(sample: zenoh.Sample, now: int) -> Item:
         ts = sample.timestamp
         pub = int(ts.get_time().timestamp() * 1e9) if ts is not None else now
-        q.put(Item(str(sample.key_expr), sample.payload.to_bytes(), now, pub))
+        return Item(str(sample.key_expr), sample.payload.to_bytes(), now, pub)
+
+    def drain(sub: Any, limit: int) -> int:
+        """Write up to ``limit`` messages waiting in ``sub``'s channel; how many."""
+        n = 0
+        while n < limit:
+            sample = sub.try_recv()
+            if sample is None:
+                break
+            # the log time is when this thread takes it: at most POLL_S after
+            # it arrived, and in arrival order
+            it = item(sample, time.time_ns())
+            sw.write(it)
+            n += 1
+            if it.key.endswith("/ctrl/events"):
+                ev = _event(it.data)
+                if ev is not None and ev.kind == "pattern_start":
+                    patterns.append({"t": ev.t, **ev.data})
+        return n
 
     def on_alive(sample: zenoh.Sample) -> None:
         now = time.time_ns()
@@ -279,34 +315,35 @@ def main(
     gains_done = False
     with open_session(cfg.network) as session:
         pub_ev = session.declare_publisher(f"{keys.ns}/recorder/events")
-        subs = [
-            session.declare_subscriber(keys.all, on_sample),
-            session.liveliness().declare_subscriber(keys.alive_all, on_alive, history=True),
-        ]
+        # the data arrive in a Zenoh channel that this thread drains in
+        # batches: no Python callback, queue and thread switch per message
+        # (four a tick), which cost the lockstep loop more CPU than the writing
+        data_sub = session.declare_subscriber(keys.all, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
+        subs = [data_sub, session.liveliness().declare_subscriber(keys.alive_all, on_alive, history=True)]
         token = session.liveliness().declare_token(keys.alive_recorder)
         t_gains = 0.0
         backlog_max = 0
         backlog_warned = False
         try:
             while True:
-                try:
-                    it = q.get(timeout=0.05)
-                except queue.Empty:
-                    it = None
-                if it is not None:
-                    sw.write(it)
-                    depth = q.qsize()  # the writer's backlog: grows only if writing falls behind
-                    if depth > backlog_max:
-                        backlog_max = depth
-                        if depth >= BACKLOG_WARN and not backlog_warned:
-                            backlog_warned = True
-                            log.warning("recorder backlog %d messages: writing falls behind", depth)
-                    if it.key.endswith("/ctrl/events"):
-                        ev = _event(it.data)
-                        if ev is not None and ev.kind == "pattern_start":
-                            patterns.append({"t": ev.t, **ev.data})
-                elif stop.is_set():
-                    break
+                n = drain(data_sub, DRAIN_MAX)
+                while True:  # liveliness (rare)
+                    try:
+                        it = q.get_nowait()
+                    except queue.Empty:
+                        break
+                    if it is not None:
+                        sw.write(it)
+                # the writer's backlog: what had queued since the last look
+                if n > backlog_max:
+                    backlog_max = n
+                    if n >= BACKLOG_WARN and not backlog_warned:
+                        backlog_warned = True
+                        log.warning("recorder backlog %d messages: writing falls behind", n)
+                if n == 0:
+                    if stop.is_set():
+                        break
+                    time.sleep(POLL_S)
                 if not gains_done and time.monotonic() - t_gains > 1.0:
                     t_gains = time.monotonic()
                     g = _gains(session, keys)
@@ -321,11 +358,17 @@ def main(
             except Exception:
                 pass
         finally:
+            if error is None:
+                try:  # what arrived before the stop
+                    while drain(data_sub, DRAIN_MAX):
+                        pass
+                except RecorderError as e:
+                    error = str(e)
             for s in subs:
                 s.undeclare()
             token.undeclare()
             if error is None:
-                while True:  # drain what arrived before the stop
+                while True:  # and the liveliness
                     try:
                         it = q.get_nowait()
                     except queue.Empty:

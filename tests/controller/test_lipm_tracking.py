@@ -42,15 +42,22 @@ def test_zoh_discretisation_matches_continuous_solution():
     assert np.max(np.abs(xs - sol.y.T)) < 1e-8
 
 
-@pytest.mark.parametrize("poles", [[-13, -3, -omega(ZC)], [-5, -4, -2], [-3 + 2j, -3 - 2j, -10]])
+@pytest.mark.parametrize(
+    "poles", [[-13, -3, -omega(ZC)], [-5, -4, -2], [-3 + 2j, -3 - 2j, -10], [-4, -4, -4], [-30, -0.5, -omega(ZC)]]
+)
 def test_pole_placement_gives_requested_eigenvalues(poles):
     K = tracking_gains(ZC, TP, [complex(p) for p in poles])
-    ev = closed_loop_poles(K, ZC, TP)
-    assert np.allclose(
-        sorted(ev, key=lambda z: (z.real, z.imag)),
-        sorted(np.array(poles, complex), key=lambda z: (z.real, z.imag)),
-        atol=1e-8,
-    )
+    A, B = lipm_matrices(ZC, TP)
+    # the characteristic polynomial of A - B K is the one of the poles
+    want = np.real(np.poly(np.array(poles, complex)))
+    assert np.allclose(np.poly(A - B @ K.reshape(1, 3)), want, rtol=1e-9, atol=1e-9)
+    if len(set(poles)) == len(poles):  # a repeated root's eigenvalues are ill-conditioned
+        ev = closed_loop_poles(K, ZC, TP)
+        assert np.allclose(
+            sorted(ev, key=lambda z: (z.real, z.imag)),
+            sorted(np.array(poles, complex), key=lambda z: (z.real, z.imag)),
+            atol=1e-8,
+        )
 
 
 def test_default_poles_parse_and_known_gain():

@@ -5,6 +5,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from liptrack import wire
 from liptrack.config import MismatchConfig, RealisticConfig, SimConfig
@@ -139,9 +141,30 @@ def test_sensor_pipe_latency_and_bandwidth():
 
 
 def test_torque_speed_line():
-    lo, hi = np.empty(3), np.empty(3)
-    P.torque_speed_range(np.array([0.0, 3.0, -6.0]), np.array([100.0] * 3), np.array([6.0] * 3), lo, hi)
-    assert hi.tolist() == [100.0, 50.0, 100.0] and lo.tolist() == [-100.0, -100.0, 0.0]
+    lim = P.TorqueSpeedLimits(np.array([100.0] * 4), np.array([6.0] * 4)).at(np.array([0.0, 3.0, -6.0, 9.0]))
+    assert lim[:, 1].tolist() == [100.0, 50.0, 100.0, 0.0] and lim[:, 0].tolist() == [-100.0, -100.0, 0.0, -100.0]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-50.0, 50.0),  # dq, rad/s
+            st.floats(1.0, 300.0),  # tau_max, N m
+            st.floats(0.5, 20.0),  # omega0, rad/s
+        ),
+        min_size=1,
+        max_size=8,
+    )
+)
+def test_torque_speed_limits_follow_the_motor_line(rows):
+    """Each joint's limits as the docstring defines them, written out per case."""
+    dq, tau, w0 = (np.array(c) for c in zip(*rows, strict=True))
+    lim = P.TorqueSpeedLimits(tau, w0).at(dq)
+    for (d, t, w), (lo, hi) in zip(rows, lim, strict=True):
+        drive = t * max(0.0, 1.0 - abs(d) / w)  # in the direction of motion
+        assert hi == pytest.approx(drive if d > 0 else t, rel=1e-12, abs=1e-12)
+        assert lo == pytest.approx(-drive if d < 0 else -t, rel=1e-12, abs=1e-12)
 
 
 def test_joint_speed_bounded_by_the_motor():
