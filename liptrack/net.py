@@ -41,6 +41,14 @@ def zenoh_config(net: NetworkConfig, *, listen: bool = True) -> zenoh.Config:
     put("scouting/multicast/enabled", False)
     put("scouting/gossip/enabled", False)
     listen_eps = ([net.endpoint] if listen else []) + list(net.listen)
+    if listen and net.mesh and is_local(net):
+        # one more listener on a free loopback port; the meeting point's
+        # router tells each service of the others' (gossip), and they connect
+        # directly: sim -> controller in one hop, not two
+        listen_eps.append(MESH_LISTEN)
+        put("scouting/gossip/enabled", True)
+        put("scouting/gossip/multihop", False)
+        put("scouting/gossip/autoconnect", {"router": ["router"], "peer": ["router", "peer"]})
     put("listen/endpoints", listen_eps)
     put("listen/exit_on_failure", False)
     put("listen/retry", _RETRY)
@@ -61,6 +69,24 @@ def zenoh_config(net: NetworkConfig, *, listen: bool = True) -> zenoh.Config:
     put("adminspace/enabled", False)
     put("timestamping/enabled", {"router": True, "peer": True, "client": True})
     return conf
+
+
+MESH_LISTEN = "tcp/127.0.0.1:0"
+"""A service's own loopback listener for the direct links (a free port)."""
+
+_LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
+
+
+def is_local(net: NetworkConfig) -> bool:
+    """Every endpoint on loopback and no Zenoh config file: one host, nothing else to reach."""
+    if net.zenoh_config:
+        return False
+    for e in (net.endpoint, *net.connect, *net.listen):
+        proto, _, addr = e.partition("/")
+        host = addr.rsplit(":", 1)[0]
+        if proto not in ("tcp", "udp") or host not in _LOOPBACK_HOSTS:
+            return False
+    return True
 
 
 def open_session(net: NetworkConfig, *, listen: bool = True) -> zenoh.Session:

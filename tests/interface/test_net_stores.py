@@ -1,9 +1,13 @@
 """The subscriber stores: Latest (realtime: only the newest matters) and Fifo
 (lockstep: every sensor tick answered, in order)."""
 
+import json
 from types import SimpleNamespace
 
-from liptrack.net import Fifo, Latest
+import pytest
+
+from liptrack.config import NetworkConfig
+from liptrack.net import MESH_LISTEN, Fifo, Latest, zenoh_config
 
 
 def sample(b: bytes) -> SimpleNamespace:
@@ -30,3 +34,30 @@ def test_fifo_gives_every_payload_in_order_and_bounds_its_queue():
     s.put_back(b"2")  # taken too early: first again
     assert [s.take(), s.take(), s.take()] == [b"2", b"3", b"4"]
     assert s.take() is None and not s.pending()
+
+
+def _conf(net: NetworkConfig, listen: bool = True) -> dict:
+    return json.loads(str(zenoh_config(net, listen=listen)))
+
+
+@pytest.mark.parametrize(
+    "kw, mesh",
+    [
+        ({}, True),
+        ({"endpoint": "tcp/localhost:7999", "listen": ("tcp/127.0.0.1:8000",)}, True),
+        ({"mesh": False}, False),
+        ({"connect": ("tcp/10.0.0.2:7447",)}, False),  # another host: the star through the router
+        ({"listen": ("tcp/0.0.0.0:7448",)}, False),
+        ({"endpoint": "tls/127.0.0.1:7447"}, False),
+    ],
+)
+def test_mesh_only_on_one_host(kw, mesh):
+    """network.mesh: gossip and a loopback listener of its own only where every
+    endpoint is loopback; a service reaching another host keeps gossip off."""
+    c = _conf(NetworkConfig(**kw))
+    assert c["scouting"]["gossip"]["enabled"] is mesh
+    assert (MESH_LISTEN in c["listen"]["endpoints"]) is mesh
+    assert c["scouting"]["multicast"]["enabled"] is False
+    # a short-lived client listens on nothing and stays out of the mesh
+    lc = _conf(NetworkConfig(**kw), listen=False)
+    assert lc["listen"]["endpoints"] == list(kw.get("listen", ())) and lc["scouting"]["gossip"]["enabled"] is False

@@ -5,6 +5,7 @@ import contextlib
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from helpers import Net, client, require, spawn, stop, wait_alive
+from helpers import Collector, Net, client, require, services, spawn, stop, wait_alive
 
 from liptrack import wire
 from liptrack.lab.run import RunOptions, free_port, run_scenario
@@ -264,3 +265,64 @@ def test_emulator_and_controller_on_two_hosts_through_a_router():
         obs = run_in(a, "-c", OBSERVER, robot, router)
         out, err = obs.communicate(timeout=300)
         assert "WALKED 2" in out, out + err[-2000:]
+
+
+OWNER = """
+import sys, time
+from liptrack.config import NetworkConfig
+from liptrack.net import open_session
+with open_session(NetworkConfig(robot=sys.argv[1], endpoint=sys.argv[2])):
+    print("ready", flush=True)
+    sys.stdin.read()
+"""
+
+
+@pytest.mark.integration
+def test_services_on_one_host_link_directly_not_through_the_meeting_point():
+    """network.mesh: the emulator and the controller, started after a third
+    process that owns the meeting endpoint, go on ticking in lockstep while that
+    process is frozen (SIGSTOP). Through the meeting point (the star) every
+    sensor and command would wait for it."""
+    net = Net()
+    owner = subprocess.Popen(
+        [sys.executable, "-c", OWNER, net.robot, net.endpoint], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    assert owner.stdout is not None and owner.stdout.readline().strip() == "ready"
+    sim = spawn(["simrobot", *net.args, "--mode", "lockstep"])
+    ctrl = spawn(["controller", *net.args, "--mode", "lockstep"])
+    try:
+        with services(sim, ctrl), client(net, listen=False) as s:
+            # a pure client of the meeting point: it hears nothing while the owner is frozen
+            wait_alive(s, net.keys.alive_ctrl, timeout=60)
+            sensors = Collector(s, net.keys.sensors, wire.Sensors)
+
+            def tick() -> int:
+                last = sensors.snapshot()[-1:]
+                return last[0].tick if last else -1
+
+            t_end = time.monotonic() + 60
+            while time.monotonic() < t_end and tick() < 200:
+                time.sleep(0.1)
+            assert tick() >= 200, "lockstep did not start"
+            os.kill(owner.pid, signal.SIGSTOP)
+            try:
+                time.sleep(0.5)  # what was on its way has arrived
+                t0 = tick()
+                time.sleep(3.0)
+                t1 = tick()
+            finally:
+                os.kill(owner.pid, signal.SIGCONT)
+            # the client hears nothing while the owner is frozen; after, the
+            # robot's tick says what happened meanwhile. Its link to the frozen
+            # owner slows each publish (a full queue waits before it drops), so
+            # the bar is "not stalled": through the owner it would be ~0
+            t_end = time.monotonic() + 10
+            while time.monotonic() < t_end and tick() <= t1:
+                time.sleep(0.05)
+            gained = tick() - t0
+            assert t1 == t0, "the pure client heard the robot while the meeting point was frozen"
+            assert gained > 100, f"only {gained} ticks in 3 s with the meeting point frozen"
+    finally:
+        if owner.stdin is not None:
+            owner.stdin.close()
+        owner.wait(timeout=10)
