@@ -38,10 +38,12 @@ class NetworkConfig:
     """Extra endpoints to listen on (loopback only unless you add one)."""
     lowlatency: bool = False
     """Zenoh's low-latency transport (must be the same on every service)."""
-    mesh: bool = True
+    mesh: bool = False
     """Services on one host connect to each other directly (Zenoh gossip, on
     loopback), so a message takes one hop, not two through the meeting point.
-    Only where every endpoint is loopback and no ``zenoh_config`` is given."""
+    Only where every endpoint is loopback and no ``zenoh_config`` is given.
+    Off by default: with it, a realtime controller stopped by Ctrl-C sometimes
+    prints a Zenoh thread's panic at exit (seen in 2 of 7 ``liptrack up`` runs)."""
     zenoh_config: str | None = None
     """A Zenoh JSON5 config file applied before the settings above, or None."""
 

@@ -43,12 +43,12 @@ def _conf(net: NetworkConfig, listen: bool = True) -> dict:
 @pytest.mark.parametrize(
     "kw, mesh",
     [
-        ({}, True),
-        ({"endpoint": "tcp/localhost:7999", "listen": ("tcp/127.0.0.1:8000",)}, True),
-        ({"mesh": False}, False),
-        ({"connect": ("tcp/10.0.0.2:7447",)}, False),  # another host: the star through the router
-        ({"listen": ("tcp/0.0.0.0:7448",)}, False),
-        ({"endpoint": "tls/127.0.0.1:7447"}, False),
+        ({"mesh": True}, True),
+        ({"mesh": True, "endpoint": "tcp/localhost:7999", "listen": ("tcp/127.0.0.1:8000",)}, True),
+        ({}, False),  # off by default
+        ({"mesh": True, "connect": ("tcp/10.0.0.2:7447",)}, False),  # another host: the star through the router
+        ({"mesh": True, "listen": ("tcp/0.0.0.0:7448",)}, False),
+        ({"mesh": True, "endpoint": "tls/127.0.0.1:7447"}, False),
     ],
 )
 def test_mesh_only_on_one_host(kw, mesh):

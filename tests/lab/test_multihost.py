@@ -271,21 +271,29 @@ OWNER = """
 import sys, time
 from liptrack.config import NetworkConfig
 from liptrack.net import open_session
-with open_session(NetworkConfig(robot=sys.argv[1], endpoint=sys.argv[2])):
+with open_session(NetworkConfig(robot=sys.argv[1], endpoint=sys.argv[2], mesh=sys.argv[3] == "1")):
     print("ready", flush=True)
     sys.stdin.read()
 """
 
 
 @pytest.mark.integration
-def test_services_on_one_host_link_directly_not_through_the_meeting_point():
+@pytest.mark.parametrize("mesh", [True, False])
+def test_services_on_one_host_link_directly_not_through_the_meeting_point(mesh, tmp_path):
     """network.mesh: the emulator and the controller, started after a third
     process that owns the meeting endpoint, go on ticking in lockstep while that
-    process is frozen (SIGSTOP). Through the meeting point (the star) every
-    sensor and command would wait for it."""
+    process is frozen (SIGSTOP). Through the meeting point (the star, mesh off)
+    every sensor and command waits for it: the loop stalls. (The owner gossips
+    too: it tells each service of the others.)"""
     net = Net()
+    conf = tmp_path / "liptrack.toml"
+    conf.write_text(f"[network]\nmesh = {str(mesh).lower()}\n")
+    net.args = [*net.args, "--config", str(conf)]
     owner = subprocess.Popen(
-        [sys.executable, "-c", OWNER, net.robot, net.endpoint], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", OWNER, net.robot, net.endpoint, "1" if mesh else "0"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
     )
     assert owner.stdout is not None and owner.stdout.readline().strip() == "ready"
     sim = spawn(["simrobot", *net.args, "--mode", "lockstep"])
@@ -321,7 +329,10 @@ def test_services_on_one_host_link_directly_not_through_the_meeting_point():
                 time.sleep(0.05)
             gained = tick() - t0
             assert t1 == t0, "the pure client heard the robot while the meeting point was frozen"
-            assert gained > 100, f"only {gained} ticks in 3 s with the meeting point frozen"
+            if mesh:
+                assert gained > 100, f"only {gained} ticks in 3 s with the meeting point frozen"
+            else:
+                assert gained < 50, f"{gained} ticks in 3 s through a frozen meeting point"
     finally:
         if owner.stdin is not None:
             owner.stdin.close()
