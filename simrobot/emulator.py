@@ -177,7 +177,8 @@ class Emulator:
             self.pipe_imu = P.SensorPipe(6, h, sc.imu_bandwidth_hz, sc.imu_latency_s)
             self.pipe_ft = P.SensorPipe(12, h, sc.ft_bandwidth_hz, sc.ft_latency_s)
 
-            # one fancy index gathers the raw readings of a physics step
+            # one index (a slice where the readings lie together) gathers the
+            # raw readings of a physics step
             def idx(sl: slice) -> list[int]:
                 return list(range(sl.start, sl.stop))
 
@@ -239,8 +240,7 @@ class Emulator:
             if self.pushes:
                 d.xfrc_applied[self.pelvis, :3] = self.push_force(t)
             if torque_speed:
-                lim = self._torque_limits.at(d.qvel[self._vadr])
-                m.actuator_forcerange[self._act] = lim
+                m.actuator_forcerange[self._act] = self._torque_limits.at(d.qvel[self._vadr])
             mujoco.mj_step(m, d)
             if real:
                 self._sample_sensors()

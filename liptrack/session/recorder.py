@@ -23,10 +23,10 @@ from __future__ import annotations
 import errno
 import json
 import logging
-import queue
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -275,27 +275,30 @@ def main(
     stop = stop or threading.Event()
     path = Path(out) if out else default_record_path(cfg.recorder.folder)
     keys = wire.Keys(cfg.network.robot)
-    q: queue.SimpleQueue[Item | None] = queue.SimpleQueue()
     sw = SessionWriter(path, cfg.recorder, cfg.network.robot)
     sw.metadata("liptrack", session_metadata(cfg, argv))
     sw.attach("robot.xml", "application/xml", C.ROBOT_XML.read_bytes())
     log.info("recording %s to %s", keys.ns, path)
 
-    def item(sample: zenoh.Sample, now: int) -> Item:
+    def data_item(sample: zenoh.Sample, now: int) -> Item:
         ts = sample.timestamp
         pub = int(ts.get_time().timestamp() * 1e9) if ts is not None else now
         return Item(str(sample.key_expr), sample.payload.to_bytes(), now, pub)
 
-    def drain(sub: Any, limit: int) -> int:
-        """Write up to ``limit`` messages waiting in ``sub``'s channel; how many."""
+    def alive_item(sample: zenoh.Sample, now: int) -> Item:
+        body = msgspec.json.encode({"key": str(sample.key_expr), "alive": sample.kind == zenoh.SampleKind.PUT})
+        return Item(keys.ns + "/alive", body, now, now)
+
+    def drain(sub: Any, to_item: Callable[[zenoh.Sample, int], Item]) -> int:
+        """Write up to DRAIN_MAX messages waiting in ``sub``'s channel; how many."""
         n = 0
-        while n < limit:
+        while n < DRAIN_MAX:
             sample = sub.try_recv()
             if sample is None:
                 break
             # the log time is when this thread takes it: at most POLL_S after
             # it arrived, and in arrival order
-            it = item(sample, time.time_ns())
+            it = to_item(sample, time.time_ns())
             sw.write(it)
             n += 1
             if it.key.endswith("/ctrl/events"):
@@ -304,36 +307,26 @@ def main(
                     patterns.append({"t": ev.t, **ev.data})
         return n
 
-    def on_alive(sample: zenoh.Sample) -> None:
-        now = time.time_ns()
-        key = str(sample.key_expr)
-        body = msgspec.json.encode({"key": key, "alive": sample.kind == zenoh.SampleKind.PUT})
-        q.put(Item(keys.ns + "/alive", body, now, now))
-
     error: str | None = None
     patterns: list[dict[str, Any]] = []
     gains_done = False
     with open_session(cfg.network) as session:
         pub_ev = session.declare_publisher(f"{keys.ns}/recorder/events")
-        # the data arrive in a Zenoh channel that this thread drains in
+        # the messages arrive in Zenoh channels that this thread drains in
         # batches: no Python callback, queue and thread switch per message
         # (four a tick), which cost the lockstep loop more CPU than the writing
         data_sub = session.declare_subscriber(keys.all, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
-        subs = [data_sub, session.liveliness().declare_subscriber(keys.alive_all, on_alive, history=True)]
+        alive_sub = session.liveliness().declare_subscriber(
+            keys.alive_all, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY), history=True
+        )
+        sources = ((data_sub, data_item), (alive_sub, alive_item))
         token = session.liveliness().declare_token(keys.alive_recorder)
         t_gains = 0.0
         backlog_max = 0
         backlog_warned = False
         try:
             while True:
-                n = drain(data_sub, DRAIN_MAX)
-                while True:  # liveliness (rare)
-                    try:
-                        it = q.get_nowait()
-                    except queue.Empty:
-                        break
-                    if it is not None:
-                        sw.write(it)
+                n = sum(drain(sub, to_item) for sub, to_item in sources)
                 # the writer's backlog: what had queued since the last look
                 if n > backlog_max:
                     backlog_max = n
@@ -360,25 +353,13 @@ def main(
         finally:
             if error is None:
                 try:  # what arrived before the stop
-                    while drain(data_sub, DRAIN_MAX):
+                    while sum(drain(sub, to_item) for sub, to_item in sources):
                         pass
                 except RecorderError as e:
                     error = str(e)
-            for s in subs:
-                s.undeclare()
+            for sub, _ in sources:
+                sub.undeclare()
             token.undeclare()
-            if error is None:
-                while True:  # and the liveliness
-                    try:
-                        it = q.get_nowait()
-                    except queue.Empty:
-                        break
-                    if it is not None:
-                        try:
-                            sw.write(it)
-                        except RecorderError as e:
-                            error = str(e)
-                            break
             if error is None:
                 sw.metadata("patterns", {"patterns": patterns})
                 sw.metadata("counts", {"counts": sw.counts, "backlog_max": backlog_max})
