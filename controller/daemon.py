@@ -82,6 +82,8 @@ class Core:
         """Patterns started and not yet announced: (pattern, tick, reset_count, world_from_pattern)."""
         # pattern generation (seconds of CPU) must never inherit the tick's realtime priority
         self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pattern", initializer=normal_thread)
+        # start its thread and its kinematics now: the first request must not wait for either
+        self.executor.submit(self._gen_kinematics)
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -168,7 +170,7 @@ class Core:
                     Path(path).unlink(missing_ok=True)
             if abs(pat.dt - self.dt) > 1e-9:
                 raise ValueError(f"pattern dt {pat.dt} s differs from the control period {self.dt} s")
-            self.queued = ("file", pat)
+            self.queued = ("file", pat.prepare())
             self.queued_name = pat.name
             return f"pattern {pat.name} ({pat.duration:.1f} s) queued"
         from controller.motion.pattern import BUILTIN
@@ -199,9 +201,13 @@ class Core:
     def _generate(self, name: str, overrides: dict[str, Any]) -> Pattern:
         """Runs in the pattern thread, with its own kinematics: Pinocchio's data
         is not thread-safe, and the tick thread uses ``self.kin`` meanwhile."""
+        return builtin_cached(name, self._gen_kinematics(), self.dt, None, True, **overrides).prepare()
+
+    def _gen_kinematics(self) -> Kinematics:
+        """The pattern thread's own kinematics (built there, once)."""
         if self._gen_kin is None:
             self._gen_kin = Kinematics()
-        return builtin_cached(name, self._gen_kin, self.dt, None, True, **overrides)
+        return self._gen_kin
 
     def request_stop(self) -> str:
         if self.state == "walking":

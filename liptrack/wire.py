@@ -251,6 +251,9 @@ class SimStatus(Struct, kw_only=True, forbid_unknown_fields=True):
     lost or watchdog ticks."""
     overruns: int = 0
     """Realtime: deadlines missed because a tick overran its 5 ms."""
+    late_applied: int = 0
+    """Realtime: commands that arrived after their tick's cutoff and were
+    applied at the next tick (a servo keeps the newest reference it has)."""
 
 
 class Event(Struct, kw_only=True, forbid_unknown_fields=True):

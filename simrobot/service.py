@@ -10,9 +10,11 @@ the sensors are republished every ``republish_s`` so a controller that starts
 late (or lost a message) picks up.
 
 Realtime: ticks on absolute wall-clock deadlines (``next += dt``). A command
-that has not arrived by the deadline is counted late and the previous one is
-reused. After ``watchdog_s`` without any fresh command the servos hold the last
-posture and the status says ``watchdog``.
+that has not arrived by the tick's cutoff is counted late and the previous one
+is reused; when it does arrive, during a later tick, it is applied then (as a
+real servo amplifier keeps the newest reference it was sent), unless a newer
+one came first. After ``watchdog_s`` without any command the servos hold the
+last posture and the status says ``watchdog``.
 """
 
 from __future__ import annotations
@@ -80,6 +82,10 @@ class SimService:
         """Sensor messages published (republishes included)."""
         self.commands_applied = 0
         """Ticks whose physics ran with a fresh command answering them."""
+        self.late_applied = 0
+        """Realtime: commands applied a tick or more after their own tick."""
+        self.applied_tick = -1
+        """The tick of the command the servos follow now (-1: none since the reset)."""
         self.lead_ticks = 0
         """Pipelined lockstep: ticks stepped before any command was due (the first after a reset)."""
         self.overruns = 0
@@ -134,6 +140,7 @@ class SimService:
             commands_applied=self.commands_applied,
             ticks_without_command=max(0, self.ticks_total - self.commands_applied - self.lead_ticks),
             overruns=self.overruns,
+            late_applied=self.late_applied,
         )
 
     def event(self, kind: str, message: str, **data: object) -> None:
@@ -173,7 +180,10 @@ class SimService:
     def take_command(self) -> wire.Command | None:
         """The command answering the tick the physics needs next (the current
         tick, or the one before when pipelined), if it has arrived and is valid;
-        older ones are dropped as stale, a newer one waits its turn."""
+        a newer one waits its turn. Older ones are dropped as stale, except in
+        realtime: there one newer than the command applied now is returned (a
+        late command, still the controller's newest reference; the caller
+        tells it by its tick)."""
         e = self.emu
         need = max(e.tick - e.lead, 0)
         while True:
@@ -187,6 +197,9 @@ class SimService:
                 log.debug("bad command: %s", ex)
                 continue
             if cmd.reset_count != e.reset_count or cmd.tick < need:
+                late = cmd.reset_count == e.reset_count and self.applied_tick < cmd.tick
+                if late and isinstance(self.cmd_in, Latest):
+                    return cmd
                 self.stale += 1
                 continue
             if cmd.tick > need:
@@ -365,7 +378,12 @@ class SimService:
                         break
                     cmd = self.take_command()
                     if cmd is not None:
-                        break
+                        if cmd.tick == self.emu.tick:
+                            break
+                        # the previous tick's command, after its cutoff: the servos
+                        # take it now; this tick's may still come
+                        self.apply_late(cmd)
+                        cmd = None
                     remaining = cutoff - time.perf_counter()
                     if remaining <= 0.0:
                         break
@@ -373,6 +391,7 @@ class SimService:
                     self.wake.clear()
                 if reset:  # the robot restarted: its tick 0 now
                     self.last_cmd_wall = time.monotonic()
+                    self.applied_tick = -1
                     self._prepare_sensors()
                     deadline = time.perf_counter()
                     continue
@@ -380,6 +399,7 @@ class SimService:
                 if cmd is not None:
                     self.last_cmd_wall = now
                     self.emu.set_command(cmd.q_ref)
+                    self.applied_tick = cmd.tick
                     self.commands_applied += 1
                     self.set_state("running")
                 elif self.state == "running":
@@ -405,6 +425,15 @@ class SimService:
                 deadline = next_deadline
         finally:
             gcp.close()
+
+    def apply_late(self, cmd: wire.Command) -> None:
+        """Realtime: a command for an earlier tick, newer than the one applied:
+        the servos follow it from this tick on (counted in ``late_applied``)."""
+        self.last_cmd_wall = time.monotonic()
+        self.emu.set_command(cmd.q_ref)
+        self.applied_tick = cmd.tick
+        self.late_applied += 1
+        self.set_state("running")
 
     def _prepare_sensors(self) -> None:
         """Encode this tick's sensors (and truth) now, to publish them at the deadline."""

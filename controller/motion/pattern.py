@@ -25,7 +25,7 @@ from controller.motion.footsteps import Footstep, GaitParams, Plan, walk_plan
 from controller.motion.kinematics import Frames, Kinematics
 from controller.motion.preview import preview_gains, preview_track
 from liptrack import wire
-from liptrack.maths.rotations import matrix_to_quat, quat_to_matrix, rot_z, wrap_angle, yaw_of
+from liptrack.maths.rotations import matrix_to_quat, quat_to_matrix, quats_to_matrices, rot_z, wrap_angle, yaw_of
 
 SUPPORT_DOUBLE, SUPPORT_RIGHT, SUPPORT_LEFT = 0, 1, 2
 SUPPORT_NAMES = ("double", "right", "left")
@@ -71,7 +71,7 @@ class Pattern:
         R = self._rot.get(key)
         if R is None:
             q = getattr(self, f"quat_{key}")
-            R = self._rot[key] = np.array([quat_to_matrix(x) for x in q])
+            R = self._rot[key] = quats_to_matrices(q)
         return R
 
     def frames(self, k: int) -> Frames:
@@ -87,6 +87,27 @@ class Pattern:
             self.com[k].copy(),
         )
 
+    def _land_index(self) -> np.ndarray:
+        """(n,) for each single-support sample, the sample where its swing foot
+        lands (cached)."""
+        land = self._rot.get("land_index")
+        if land is None:
+            sup = self.support.tolist()
+            idx = list(range(self.n))
+            for j in range(self.n - 2, -1, -1):
+                if sup[j] != SUPPORT_DOUBLE:
+                    idx[j] = idx[j + 1] if sup[j + 1] == sup[j] else j + 1
+            land = self._rot["land_index"] = np.array(idx)
+        return land
+
+    def prepare(self) -> Pattern:
+        """Fill the caches the tick reads (rotation matrices, landing indices),
+        so the first walking ticks do not: call off the tick path. Returns self."""
+        for key in ("b", "c", "r", "l"):
+            self.rotations(key)
+        self._land_index()
+        return self
+
     def swing_progress(self, k: int) -> float | None:
         if self.swing is None:
             return None
@@ -99,16 +120,7 @@ class Pattern:
         s = int(self.support[k])
         if s == SUPPORT_DOUBLE:
             return None
-        land = self._rot.get("land_index")
-        if land is None:
-            land = np.arange(self.n)
-            for j in range(self.n - 2, -1, -1):
-                if int(self.support[j]) != SUPPORT_DOUBLE and int(self.support[j + 1]) == int(self.support[j]):
-                    land[j] = land[j + 1]
-                elif int(self.support[j]) != SUPPORT_DOUBLE:
-                    land[j] = j + 1
-            self._rot["land_index"] = land
-        j = int(land[k])
+        j = int(self._land_index()[k])
         P, R = (self.p_l, self.rotations("l")) if s == SUPPORT_RIGHT else (self.p_r, self.rotations("r"))
         return P[j].copy(), yaw_of(R[j])
 

@@ -68,6 +68,26 @@ def quat_to_matrix(q: np.ndarray | list[float]) -> np.ndarray:
     )
 
 
+def quats_to_matrices(q: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices of (n, 4) unit quaternions [w, x, y, z]
+    (:func:`quat_to_matrix` of each row, vectorised)."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    n = w * w + x * x + y * y + z * z
+    s = np.divide(2.0, n, out=np.zeros_like(n), where=n > 0)
+    R = np.empty((len(q), 3, 3))
+    R[:, 0, 0] = 1 - s * (y * y + z * z)
+    R[:, 0, 1] = s * (x * y - z * w)
+    R[:, 0, 2] = s * (x * z + y * w)
+    R[:, 1, 0] = s * (x * y + z * w)
+    R[:, 1, 1] = 1 - s * (x * x + z * z)
+    R[:, 1, 2] = s * (y * z - x * w)
+    R[:, 2, 0] = s * (x * z - y * w)
+    R[:, 2, 1] = s * (y * z + x * w)
+    R[:, 2, 2] = 1 - s * (x * x + y * y)
+    return R
+
+
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] (w >= 0) of a rotation matrix."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R).tolist()

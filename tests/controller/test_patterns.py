@@ -126,3 +126,26 @@ def test_footstep_plan_timing():
     assert plan.lift_t == [1.0, 2.0, 3.0, 4.0]
     assert np.allclose(np.array(plan.land_t) - np.array(plan.lift_t), 0.8)
     assert plan.steps[-1].x == plan.steps[-2].x  # closing step
+
+
+def test_prepared_caches_match_their_definitions(patterns):
+    """``Pattern.prepare`` (run off the tick path) fills what the first walking
+    ticks read: the rotation matrices of every quaternion, and for each
+    single-support sample the sample where its swing foot lands (the end of
+    its run of the same support)."""
+    from controller.motion.pattern import SUPPORT_DOUBLE
+    from liptrack.maths.rotations import quat_to_matrix
+
+    p = patterns["walk"]
+    p._rot.clear()
+    assert p.prepare() is p and {"b", "c", "r", "l", "land_index"} <= set(p._rot)
+    for key in ("b", "c", "r", "l"):
+        q = getattr(p, f"quat_{key}")
+        for k in range(0, p.n, 97):
+            np.testing.assert_allclose(p.rotations(key)[k], quat_to_matrix(q[k]), atol=1e-15)
+    land = p._rot["land_index"]
+    single = [k for k in range(p.n - 1) if int(p.support[k]) != SUPPORT_DOUBLE]
+    assert len(single) > 100
+    for k in single:
+        j = int(land[k])
+        assert j > k and all(p.support[k:j] == p.support[k]) and (j == p.n or p.support[j] != p.support[k])

@@ -65,11 +65,19 @@ def test_a_push_while_walking_is_survived():
 
 def test_liptrack_up_walks_in_realtime(tmp_path):
     """`liptrack up --autostart walk --no-dashboard`: emulator, controller and
-    recorder in real time; the robot stands up and walks. Judged afterwards
-    from the recorded session's truth (`replay --summary`)."""
+    recorder in real time; the robot stands up and walks for 10 s from the
+    walk's start (which waits for the pattern: generated on a cold cache, that
+    takes seconds of CPU beside the realtime tick). Judged afterwards from the
+    recorded session's truth (`replay --summary`)."""
+    from helpers import Collector, Net, client
+
+    from liptrack import wire
+
+    net = Net()
     rec = tmp_path / "up.mcap"
+    cmd = [sys.executable, "-m", "liptrack", "up", *net.args, "--autostart", "walk", "--no-dashboard"]
     p = subprocess.Popen(
-        [sys.executable, "-m", "liptrack", "up", "--autostart", "walk", "--no-dashboard", "--record", str(rec)],
+        [*cmd, "--record", str(rec)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -77,7 +85,11 @@ def test_liptrack_up_walks_in_realtime(tmp_path):
         cwd=tmp_path,
     )
     try:
-        time.sleep(16.0)  # start, calibrate, stand (about 5 s), then walk for about 10 s
+        with client(net, listen=False) as s:
+            events = Collector(s, net.keys.events, wire.Event)
+            events.wait(lambda e: e.kind == "pattern_start", timeout=120)
+            time.sleep(10.0)
+            events.sub.undeclare()
         assert p.poll() is None, p.stderr.read()[-2000:] if p.stderr else ""
     finally:
         os.killpg(p.pid, signal.SIGINT)
@@ -94,7 +106,7 @@ def test_liptrack_up_walks_in_realtime(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads(r.stdout)
-    assert s["plant"] == "realistic" and not s["fell"] and s["physics_errors"] == 0
+    assert s["plant"] == "realistic" and not s["fell"] and s["physics_errors"] == 0, s
     assert [p_["pattern"] for p_ in s["patterns"]] == ["walk"]
     assert s["distance_m"] > 0.5  # walking, in real time, several steps in
     assert s["com_rms_m"] is not None and s["com_rms_m"] < 0.08

@@ -1,6 +1,7 @@
 """Faults, bad input and long runs (issue 10): each fault injected, each outcome asserted."""
 
 import os
+import random
 import signal
 import time
 
@@ -8,8 +9,6 @@ import msgspec
 import numpy as np
 import pytest
 from helpers import Collector, Net, children, client, query, services, spawn, stop, wait_alive
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 from wire_samples import sample
 
 from liptrack import wire
@@ -118,29 +117,54 @@ valid_sensors = wire.encode(sample(wire.Sensors))
 valid_cmd = wire.encode(sample(wire.Command))
 
 
-def _mutations(valid: bytes):
-    return st.one_of(
-        st.binary(max_size=400),
-        st.integers(1, len(valid) - 1).map(lambda n: valid[:n]),  # truncated JSON
-        st.just(valid.replace(b'"v":1', b'"v":7')),  # wrong schema version
-        st.sampled_from([b'"q":[0.1', b'"tick":', b'"gyro":[']).map(lambda k: valid.replace(k, k + b"1e999,", 1)),
-        st.just(valid.replace(b'"tick":5', b'"tick":"five"')),
-        st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=40).map(
-            lambda xs: msgspec.json.encode({"v": 1, "tick": 3, "q_ref": [x if np.isfinite(x) else 0 for x in xs]})
-        ),
-        st.just(b"{" + b'"a":1,' * 200000 + b'"b":2}'),  # huge
-        st.text(max_size=200).map(str.encode),
-    )
+def _mutations(valid: bytes, n: int, rng: random.Random) -> list[bytes]:
+    """``n`` payloads, each broken one of these ways (seeded: a failure names its seed)."""
+    version = f'"v":{wire.SCHEMA_VERSION}'.encode()
+    kinds = [k for k in range(8) if (k != 2 or version in valid) and (k not in (3, 4) or b'"tick":5' in valid)]
+
+    def one() -> bytes:
+        kind = rng.choice(kinds)
+        if kind == 0:
+            return rng.randbytes(rng.randrange(401))
+        if kind == 1:
+            return valid[: rng.randrange(1, len(valid))]  # truncated JSON
+        if kind == 2:
+            return valid.replace(version, b'"v":7')  # wrong schema version
+        if kind == 3:  # a number out of float range
+            key = rng.choice([k for k in (b'"q":[0.1', b'"tick":', b'"gyro":[', b'"q_ref":[') if k in valid])
+            return valid.replace(key, key + b"1e999,", 1)
+        if kind == 4:
+            return valid.replace(b'"tick":5', b'"tick":"five"')
+        if kind == 5:  # q_ref of a wrong length
+            xs = [rng.uniform(-1e6, 1e6) for _ in range(rng.choice([0, 1, 28, 30, 40]))]
+            return msgspec.json.encode({"v": wire.SCHEMA_VERSION, "tick": 3, "q_ref": xs})
+        if kind == 6:
+            return b"{" + b'"a":1,' * 200000 + b'"b":2}'  # huge
+        return "".join(chr(rng.randrange(32, 0x2FFF)) for _ in range(rng.randrange(201))).encode()
+
+    return [one() for _ in range(n)]
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck))
-@given(
-    bad_sensors=st.lists(_mutations(valid_sensors), min_size=500, max_size=500),
-    bad_cmds=st.lists(_mutations(valid_cmd), min_size=500, max_size=500),
-    bad_queries=st.lists(_mutations(b'{"op":"push","force":[1,2,3],"duration_s":0.1}'), min_size=30, max_size=30),
-)
-def test_fuzz_bus_messages_dropped_counted_never_used(fuzz_system, bad_sensors, bad_cmds, bad_queries):
+def _bad_for(payload: bytes, *types: type) -> bool:
+    for t in types:
+        try:
+            wire.decode(payload, t)
+        except wire.WireError:
+            continue
+        return False
+    return True
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_fuzz_bus_messages_dropped_counted_never_used(fuzz_system, seed):
     net, s, sim, ctrl, tele = fuzz_system
+    rng = random.Random(seed)
+    bad_sensors = _mutations(valid_sensors, 500, rng)
+    bad_cmds = _mutations(valid_cmd, 500, rng)
+    bad_queries = _mutations(b'{"op":"push","force":[1,2,3],"duration_s":0.1}', 30, rng)
+    # the corpus itself: every message is one the services must refuse
+    assert all(_bad_for(b, wire.Sensors) for b in bad_sensors)
+    assert all(_bad_for(b, wire.Command) for b in bad_cmds)
     p_s = s.declare_publisher(net.keys.sensors)
     p_c = s.declare_publisher(net.keys.command)
     before = tele.snapshot()[-1].bad_messages

@@ -133,6 +133,45 @@ def test_realtime_200hz_and_watchdog():
         assert stop(sim, signal.SIGTERM) < 4.0  # measured 0.1-0.5 s
 
 
+def test_realtime_late_commands_are_applied_a_tick_late_not_dropped():
+    """A controller whose every answer misses its tick's cutoff (here: the
+    command for tick k is sent only once the sensors of k+1 are in): the
+    servos follow each command from the next tick on, as a real servo keeps
+    the newest reference; no watchdog, nothing dropped; an older command than
+    the one applied is dropped as stale."""
+    net = Net()
+    sim = spawn(["simrobot", *net.args, "--mode", "realtime", "--watchdog", "0.1"])
+    with services(sim), client(net, listen=False) as s:
+        wait_alive(s, net.keys.alive_sim)
+        sens = Collector(s, net.keys.sensors, wire.Sensors)
+        pub = s.declare_publisher(net.keys.command, express=True)
+        j = wire.JOINT_NAMES.index("neck_yaw")
+        while not sens.snapshot():
+            time.sleep(0.001)
+        hold = list(sens.snapshot()[0].q)
+        hold[j] += 0.3  # visible in the encoders only if the commands are applied
+        answered = sens.snapshot()[-1].tick
+        t_end = time.monotonic() + 2.0
+        while time.monotonic() < t_end:
+            latest = sens.snapshot()[-1]
+            for t in range(answered + 1, latest.tick):  # every tick but the newest: late
+                pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=latest.reset_count)))
+                answered = t
+            time.sleep(0.0005)
+        st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+        assert st.state == "running" and st.watchdog_trips == 0
+        assert st.late_applied > 0.8 * st.ticks_total - 100  # about all of them, after the ~0.1 s start
+        assert st.stale_commands == 0
+        assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02  # the servos follow
+        # an answer older than the one applied: dropped
+        pub.put(wire.encode(wire.Command(tick=answered - 5, q_ref=hold, reset_count=latest.reset_count)))
+        time.sleep(0.2)
+        st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+        assert st.stale_commands == 1
+        pub.undeclare()
+        assert stop(sim, signal.SIGTERM) < 4.0
+
+
 def test_services_start_in_any_order_and_survive_restarts():
     """A client that is up first reaches an emulator started later, and one restarted."""
     net = Net()
