@@ -103,7 +103,7 @@ def test_tune_runs_a_study_and_its_overlay_changes_the_params(tmp_path):
             "liptrack",
             "tune",
             "--trials",
-            "4",
+            "2",  # trial 0 is the defaults; each trial is 5 runs (about 45 s on 2 cores)
             "--train-seeds",
             "0",
             "--test-seeds",
@@ -121,7 +121,7 @@ def test_tune_runs_a_study_and_its_overlay_changes_the_params(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     figs = json.loads(r.stdout)
-    assert figs["train_seeds"] == [0] and figs["test_seeds"] == [1] and len(figs["history"]) == 4
+    assert figs["train_seeds"] == [0] and figs["test_seeds"] == [1] and len(figs["history"]) == 2
     assert (out / "tune-history.png").exists() and (out / "tune.md").exists()
     # the overlay loads as a config and changes the controller's parameters
     from controller.params import check_config
