@@ -274,6 +274,7 @@ def realtime_run(
         "late_fraction": (late / n_ticks) if late is not None and n_ticks else None,
         "ticks_without_command": _diff(st0, st1, "ticks_without_command"),
         "commands_applied": _diff(st0, st1, "commands_applied"),
+        "late_applied": _diff(st0, st1, "late_applied"),
         "sensors_sent": _diff(st0, st1, "sensors_sent"),
         "overruns": _diff(st0, st1, "overruns"),
         "recorder": with_recorder,

@@ -101,7 +101,14 @@ def test_bench_short_is_well_formed():
         "emulator": ["emulator_tick_p50_ms", "mujoco_alone_per_tick_ms"],
         "lockstep": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
         "lockstep_with_recorder": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
-        "realtime": ["jitter_p99_ms", "latency_p50_ms", "latency_p99_ms", "late_ticks", "ticks_without_command"],
+        "realtime": [
+            "jitter_p99_ms",
+            "latency_p50_ms",
+            "latency_p99_ms",
+            "late_ticks",
+            "late_applied",
+            "ticks_without_command",
+        ],
         "realtime_with_recorder_dashboard": ["jitter_p99_ms", "late_ticks", "ticks_without_command"],
         "zenoh_floor": ["round_trip_p50_ms", "round_trip_p99_ms"],
     }.items():
