@@ -312,22 +312,32 @@ def _generator_source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def builtin_cached(
-    name: str, kin: Any, dt: float = 0.005, duration_s: float | None = None, use_cache: bool = True, **overrides: Any
-) -> Pattern:
-    """A built-in pattern, from the cache when it was generated before with the
-    same parameters and robot model (generation takes seconds)."""
+def cached_path(name: str, dt: float = 0.005, duration_s: float | None = None, **overrides: Any) -> Path:
+    """Where :func:`builtin_cached` keeps this built-in pattern (it may not exist yet)."""
     from dataclasses import asdict, replace
 
     from controller.motion.kinematics import ROBOT_XML
-    from controller.motion.pattern import BUILTIN_GAITS, generate
+    from controller.motion.pattern import BUILTIN_GAITS
 
     if name not in BUILTIN_GAITS:
         raise ValueError(f"unknown pattern {name!r}; built-in: {', '.join(BUILTIN_GAITS)}")
     gait = replace(BUILTIN_GAITS[name], **overrides)
     params = {"gait": asdict(gait), "dt": dt, "duration_s": duration_s}
     key = cache_key(name, params, Path(ROBOT_XML).read_bytes(), GENERATOR_VERSION + _generator_source_hash())
-    path = cache_dir() / f"{name}-{key}.npz"
+    return cache_dir() / f"{name}-{key}.npz"
+
+
+def builtin_cached(
+    name: str, kin: Any, dt: float = 0.005, duration_s: float | None = None, use_cache: bool = True, **overrides: Any
+) -> Pattern:
+    """A built-in pattern, from the cache when it was generated before with the
+    same parameters and robot model (generation takes seconds)."""
+    from dataclasses import replace
+
+    from controller.motion.pattern import BUILTIN_GAITS, generate
+
+    path = cached_path(name, dt, duration_s, **overrides)
+    gait = replace(BUILTIN_GAITS[name], **overrides)
     if use_cache and path.exists():
         try:
             return load_npz(path)

@@ -38,8 +38,28 @@ def _spawn(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "liptrack.cli", *args], start_new_session=True, env=env)
 
 
+def warm_pattern(name: str, dt: float) -> bool:
+    """Generate the built-in pattern ``name`` into the cache unless it is there
+    (seconds of CPU on the first run): before the realtime services start, so
+    the generation does not compete with their tick and the walk starts as
+    soon as the robot stands. Returns True if it was generated now."""
+    from controller.motion.pattern_io import builtin_cached, cached_path
+
+    if cached_path(name, dt).exists():
+        return False
+    from controller.motion.kinematics import Kinematics
+
+    print(f"generating the {name} pattern (first run only; about 10 s)...", flush=True)
+    builtin_cached(name, Kinematics(), dt)
+    return True
+
+
 def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
     net = cfg.network
+    if opts.autostart:
+        warm_pattern(opts.autostart, cfg.controller.dt)
+        if stop.is_set():
+            return 0
     common = ["--robot", net.robot, "--endpoint", net.endpoint]
     for c in net.connect:
         common += ["--connect", c]

@@ -133,3 +133,20 @@ def test_robot_model_is_what_its_generator_writes(tmp_path):
     r = subprocess.run([sys.executable, str(gen), str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert out.read_bytes() == (gen.parent / "robot.xml").read_bytes()
+
+
+def test_up_generates_the_autostart_pattern_before_the_services(tmp_path, monkeypatch, capsys):
+    """`liptrack up --autostart NAME` on a cold cache: the pattern is generated
+    (once) before the realtime services start, into the cache the controller
+    reads; a warm cache is left alone."""
+    from controller.motion.pattern_io import cached_path, load_npz
+    from liptrack.lab.up import warm_pattern
+
+    monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path))
+    path = cached_path("stand", 0.005)
+    assert str(path).startswith(str(tmp_path)) and not path.exists()
+    assert warm_pattern("stand", 0.005) is True
+    assert "generating the stand pattern" in capsys.readouterr().out
+    assert path.exists() and load_npz(path).name == "stand"
+    assert warm_pattern("stand", 0.005) is False
+    assert capsys.readouterr().out == ""

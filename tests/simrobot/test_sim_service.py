@@ -152,14 +152,19 @@ def test_realtime_late_commands_are_applied_a_tick_late_not_dropped():
         hold[j] += 0.3  # visible in the encoders only if the commands are applied
         answered = sens.snapshot()[-1].tick
         t_end = time.monotonic() + 2.0
+        sent_at = []
         while time.monotonic() < t_end:
             latest = sens.snapshot()[-1]
             for t in range(answered + 1, latest.tick):  # every tick but the newest: late
                 pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=latest.reset_count)))
                 answered = t
+                sent_at.append(time.monotonic())
             time.sleep(0.0005)
         st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-        assert st.state == "running" and st.watchdog_trips == 0
+        # the watchdog trips only where this client itself paused (a loaded
+        # machine can stall a test process): never while commands keep coming
+        pauses = int(np.sum(np.diff(sent_at) > 0.05))
+        assert st.state == "running" and st.watchdog_trips <= pauses, (st, pauses)
         assert st.late_applied > 0.8 * st.ticks_total - 100  # about all of them, after the ~0.1 s start
         assert st.stale_commands == 0
         assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02  # the servos follow
