@@ -39,7 +39,8 @@ import zenoh
 from controller.motion.kinematics import Kinematics
 from controller.motion.pattern import SUPPORT_NAMES, Pattern
 from controller.motion.pattern_info import pattern_info
-from controller.motion.pattern_io import PatternFileError, builtin_cached, load_csv
+from controller.motion.pattern_io import PatternFileError, builtin_cached, cached_path, load_csv
+from controller.motion.pattern_worker import generate_into_cache
 from controller.params import check_config, implied, validate_set
 from controller.stabilizer import Reference, Stabilizer
 from liptrack import wire
@@ -199,8 +200,13 @@ class Core:
     _gen_kin: Kinematics | None = None
 
     def _generate(self, name: str, overrides: dict[str, Any]) -> Pattern:
-        """Runs in the pattern thread, with its own kinematics: Pinocchio's data
-        is not thread-safe, and the tick thread uses ``self.kin`` meanwhile."""
+        """Runs in the pattern thread. A pattern not in the cache is generated
+        in a child process (:mod:`controller.motion.pattern_worker`), never
+        beside the tick in this interpreter; then it is loaded from the cache.
+        Where the cache cannot be written, it is generated here, with the
+        thread's own kinematics (Pinocchio's data is not thread-safe)."""
+        if not cached_path(name, self.dt, None, **overrides).exists():
+            generate_into_cache(name, self.dt, overrides)
         return builtin_cached(name, self._gen_kinematics(), self.dt, None, True, **overrides).prepare()
 
     def _gen_kinematics(self) -> Kinematics:
