@@ -39,8 +39,8 @@ import zenoh
 from controller.motion.kinematics import Kinematics
 from controller.motion.pattern import SUPPORT_NAMES, Pattern
 from controller.motion.pattern_info import pattern_info
-from controller.motion.pattern_io import PatternFileError, builtin_cached, cached_path, load_csv
-from controller.motion.pattern_worker import generate_into_cache
+from controller.motion.pattern_io import PatternFileError, builtin_cached, load_csv
+from controller.motion.pattern_worker import ensure_cached
 from controller.params import check_config, implied, validate_set
 from controller.stabilizer import Reference, Stabilizer
 from liptrack import wire
@@ -83,8 +83,8 @@ class Core:
         """Patterns started and not yet announced: (pattern, tick, reset_count, world_from_pattern)."""
         # pattern generation (seconds of CPU) must never inherit the tick's realtime priority
         self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pattern", initializer=normal_thread)
-        # start its thread and its kinematics now: the first request must not wait for either
-        self.executor.submit(self._gen_kinematics)
+        # start its thread now: the first request must not wait for it
+        self.executor.submit(int)
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -197,23 +197,15 @@ class Core:
         self.queued_name = name
         return f"pattern {name} queued"
 
-    _gen_kin: Kinematics | None = None
-
     def _generate(self, name: str, overrides: dict[str, Any]) -> Pattern:
         """Runs in the pattern thread. A pattern not in the cache is generated
         in a child process (:mod:`controller.motion.pattern_worker`), never
         beside the tick in this interpreter; then it is loaded from the cache.
-        Where the cache cannot be written, it is generated here, with the
-        thread's own kinematics (Pinocchio's data is not thread-safe)."""
-        if not cached_path(name, self.dt, None, **overrides).exists():
-            generate_into_cache(name, self.dt, overrides)
-        return builtin_cached(name, self._gen_kinematics(), self.dt, None, True, **overrides).prepare()
-
-    def _gen_kinematics(self) -> Kinematics:
-        """The pattern thread's own kinematics (built there, once)."""
-        if self._gen_kin is None:
-            self._gen_kin = Kinematics()
-        return self._gen_kin
+        Where the cache cannot be written, it is generated here, with
+        kinematics of its own (Pinocchio's data is not thread-safe, and the
+        tick uses ``self.kin``)."""
+        ensure_cached(name, self.dt, overrides)
+        return builtin_cached(name, None, self.dt, None, True, **overrides).prepare()
 
     def request_stop(self) -> str:
         if self.state == "walking":

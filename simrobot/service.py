@@ -382,7 +382,7 @@ class SimService:
                             break
                         # the previous tick's command, after its cutoff: the servos
                         # take it now; this tick's may still come
-                        self.apply_late(cmd)
+                        self.apply(cmd, late=True)
                         cmd = None
                     remaining = cutoff - time.perf_counter()
                     if remaining <= 0.0:
@@ -397,11 +397,7 @@ class SimService:
                     continue
                 now = time.monotonic()
                 if cmd is not None:
-                    self.last_cmd_wall = now
-                    self.emu.set_command(cmd.q_ref)
-                    self.applied_tick = cmd.tick
-                    self.commands_applied += 1
-                    self.set_state("running")
+                    self.apply(cmd, late=False)
                 elif self.state == "running":
                     self.late += 1  # reuse the previous command this tick
                     if now - self.last_cmd_wall > sc.watchdog_s:
@@ -426,13 +422,17 @@ class SimService:
         finally:
             gcp.close()
 
-    def apply_late(self, cmd: wire.Command) -> None:
-        """Realtime: a command for an earlier tick, newer than the one applied:
-        the servos follow it from this tick on (counted in ``late_applied``)."""
+    def apply(self, cmd: wire.Command, late: bool) -> None:
+        """Realtime: the servos follow ``cmd`` from this tick on. ``late``: it
+        answers an earlier tick (newer than the one applied), counted in
+        ``late_applied``; else it answers this tick (``commands_applied``)."""
         self.last_cmd_wall = time.monotonic()
         self.emu.set_command(cmd.q_ref)
         self.applied_tick = cmd.tick
-        self.late_applied += 1
+        if late:
+            self.late_applied += 1
+        else:
+            self.commands_applied += 1
         self.set_state("running")
 
     def _prepare_sensors(self) -> None:

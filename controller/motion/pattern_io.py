@@ -328,22 +328,29 @@ def cached_path(name: str, dt: float = 0.005, duration_s: float | None = None, *
 
 
 def builtin_cached(
-    name: str, kin: Any, dt: float = 0.005, duration_s: float | None = None, use_cache: bool = True, **overrides: Any
+    name: str,
+    kin: Any | None,
+    dt: float = 0.005,
+    duration_s: float | None = None,
+    use_cache: bool = True,
+    **overrides: Any,
 ) -> Pattern:
     """A built-in pattern, from the cache when it was generated before with the
-    same parameters and robot model (generation takes seconds)."""
+    same parameters and robot model (generation takes seconds). ``kin``: the
+    Kinematics to generate with (None: a new one, built only if generating)."""
     from dataclasses import replace
 
-    from controller.motion.pattern import BUILTIN_GAITS, generate
-
     path = cached_path(name, dt, duration_s, **overrides)
-    gait = replace(BUILTIN_GAITS[name], **overrides)
     if use_cache and path.exists():
         try:
             return load_npz(path)
         except Exception:
             pass  # a bad cache entry is regenerated
-    pat = generate(name, gait, kin, dt=dt, duration_s=duration_s)
+    from controller.motion.kinematics import Kinematics
+    from controller.motion.pattern import BUILTIN_GAITS, generate
+
+    gait = replace(BUILTIN_GAITS[name], **overrides)
+    pat = generate(name, gait, kin if kin is not None else Kinematics(), dt=dt, duration_s=duration_s)
     err = lipm_error(pat)
     if err > LIPM_SANITY_M:
         # never play (or cache) a broken pattern; pattern_check has the full checks

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from typing import Any
 
 TIMEOUT_S = 600.0
@@ -35,12 +36,26 @@ def generate_into_cache(name: str, dt: float, overrides: dict[str, Any], timeout
         raise RuntimeError(lines[-1] if lines else f"pattern worker exited with code {r.returncode}")
 
 
+def ensure_cached(
+    name: str, dt: float, overrides: dict[str, Any], on_generate: Callable[[], None] | None = None
+) -> bool:
+    """:func:`generate_into_cache` unless the cache has the pattern already
+    (``on_generate`` is called first, if it has not). True if generated now."""
+    from controller.motion.pattern_io import cached_path
+
+    if cached_path(name, dt, None, **overrides).exists():
+        return False
+    if on_generate is not None:
+        on_generate()
+    generate_into_cache(name, dt, overrides)
+    return True
+
+
 def main(argv: list[str]) -> int:
-    from controller.motion.kinematics import Kinematics
     from controller.motion.pattern_io import builtin_cached
 
     name, dt, overrides = argv[0], float(argv[1]), json.loads(argv[2]) if len(argv) > 2 else {}
-    builtin_cached(name, Kinematics(), dt, None, True, **overrides)
+    builtin_cached(name, None, dt, None, True, **overrides)
     return 0
 
 

@@ -43,15 +43,12 @@ def warm_pattern(name: str, dt: float) -> bool:
     (seconds of CPU on the first run): before the realtime services start, so
     the generation does not compete with their tick and the walk starts as
     soon as the robot stands. Returns True if it was generated now."""
-    from controller.motion.pattern_io import builtin_cached, cached_path
+    from controller.motion.pattern_worker import ensure_cached
 
-    if cached_path(name, dt).exists():
-        return False
-    from controller.motion.kinematics import Kinematics
+    def say() -> None:
+        print(f"generating the {name} pattern (first run only; about 10 s)...", flush=True)
 
-    print(f"generating the {name} pattern (first run only; about 10 s)...", flush=True)
-    builtin_cached(name, Kinematics(), dt)
-    return True
+    return ensure_cached(name, dt, {}, say)
 
 
 def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:

@@ -117,6 +117,10 @@ valid_sensors = wire.encode(sample(wire.Sensors))
 valid_cmd = wire.encode(sample(wire.Command))
 
 
+HUGE = b"{" + b'"a":1,' * 200000 + b'"b":2}'
+"""1.2 MB of JSON, over the payload limit."""
+
+
 def _mutations(valid: bytes, n: int, rng: random.Random) -> list[bytes]:
     """``n`` payloads, each broken one of these ways (seeded: a failure names its seed)."""
     version = f'"v":{wire.SCHEMA_VERSION}'.encode()
@@ -139,20 +143,19 @@ def _mutations(valid: bytes, n: int, rng: random.Random) -> list[bytes]:
             xs = [rng.uniform(-1e6, 1e6) for _ in range(rng.choice([0, 1, 28, 30, 40]))]
             return msgspec.json.encode({"v": wire.SCHEMA_VERSION, "tick": 3, "q_ref": xs})
         if kind == 6:
-            return b"{" + b'"a":1,' * 200000 + b'"b":2}'  # huge
+            return HUGE
         return "".join(chr(rng.randrange(32, 0x2FFF)) for _ in range(rng.randrange(201))).encode()
 
     return [one() for _ in range(n)]
 
 
-def _bad_for(payload: bytes, *types: type) -> bool:
-    for t in types:
-        try:
-            wire.decode(payload, t)
-        except wire.WireError:
-            continue
-        return False
-    return True
+def _bad_for(payload: bytes, type_: type) -> bool:
+    """True if ``payload`` does not decode as a ``type_`` message."""
+    try:
+        wire.decode(payload, type_)
+    except wire.WireError:
+        return True
+    return False
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
