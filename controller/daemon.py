@@ -318,9 +318,11 @@ class Core:
         if self.queued is None:
             return
         if isinstance(self.queued, Future):
-            if not self.queued.done():
-                return
+            if not self.queued.done() and self.cfg.controller.mode == "realtime":
+                return  # realtime never waits: the walk starts once its pattern is ready
             try:
+                # lockstep waits for it (wall time only), so the walk starts at the
+                # same tick however long the generation takes: runs stay deterministic
                 pat = self.queued.result()
             except Exception as e:
                 self.event("pattern_error", f"pattern generation failed: {e}")
