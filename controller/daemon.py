@@ -97,6 +97,10 @@ class Core:
         self.q_hold: np.ndarray | None = None
         self.pattern: Pattern | None = None
         self.k = 0
+        """The pattern sample played at this tick: ``tick - k0_tick``."""
+        self.k0_tick = 0
+        """The sensor tick at which the current pattern's sample 0 is played."""
+        self.calibrated = False
         self.stand_ref: Reference | None = None
         self.queued: Future | tuple[str, Pattern] | None = None
         self.queued_name: str | None = None
@@ -251,7 +255,8 @@ class Core:
             if elapsed < n_cal:
                 ref.joints = self.q_hold
             else:
-                if elapsed == n_cal:
+                if not self.calibrated:  # once, at the first tick past n_cal (realtime may skip one)
+                    self.calibrated = True
                     g = np.mean([x[0] for x in self.calib], axis=0)
                     a = np.mean([x[1] for x in self.calib], axis=0)
                     span_s = (len(self.calib) - 1) * self.dt
@@ -287,6 +292,9 @@ class Core:
         # walking
         assert self.pattern is not None
         p = self.pattern
+        # the pattern follows the robot's clock: a sensor tick the controller
+        # missed (realtime) skips its sample instead of slowing the walk down
+        self.k = min(max(tick - self.k0_tick, 0), p.n - 1)
         ref = self.ref_of(p, self.k)
         cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref)
         self._check_fall(tick)
@@ -307,8 +315,6 @@ class Core:
                 )
                 self.stop_requested = False
                 self.set_state("standing", tick)
-            else:
-                self.k += 1
         return self._out(cmd)
 
     def _maybe_start(self, tick: int) -> None:
@@ -345,6 +351,7 @@ class Core:
             )
         self.pattern = pat
         self.k = 0
+        self.k0_tick = tick + 1
         self.set_state("walking", tick)
         self.event(
             "pattern_start",

@@ -297,11 +297,12 @@ class SimConfig:
     (sleep overshoots by tens of microseconds or more), s."""
     publish_truth: bool = True
     pipeline: bool = True
-    """Lockstep with an actuation delay (``delay_ticks`` >= 1): step tick k's
-    physics while the controller answers tick k's sensors (that answer acts a
-    tick later anyway). The physics is the same as one tick at a time; only the
-    two processes overlap. Off: one tick at a time (always so with injected
-    network faults)."""
+    """With an actuation delay (``delay_ticks`` >= 1): step tick k's physics
+    while the controller answers tick k's sensors (that answer acts a tick
+    later anyway). Lockstep: the physics is the same as one tick at a time;
+    only the two processes overlap (off, or with injected network faults: one
+    tick at a time). Realtime: the answer to tick k is due at tick k+1's cutoff,
+    not tick k's (off: tick k's, the delay line then holding it a tick)."""
     pushes: tuple[PushConfig, ...] = ()
     net_faults: NetFaultConfig = field(default_factory=NetFaultConfig)
 

@@ -9,9 +9,11 @@ has arrived: deterministic and as fast as both processes allow. While waiting,
 the sensors are republished every ``republish_s`` so a controller that starts
 late (or lost a message) picks up.
 
-Realtime: ticks on absolute wall-clock deadlines (``next += dt``). A command
-that has not arrived by the tick's cutoff is counted late and the previous one
-is reused; when it does arrive, during a later tick, it is applied then (as a
+Realtime: ticks on absolute wall-clock deadlines (``next += dt``). With the
+realistic plant's actuation delay (pipelined) the command answering sensors(k)
+is due at tick k+1's cutoff, so it has a whole tick and more to arrive; without
+one, at tick k's. A command that has not arrived by its cutoff is counted late
+and the previous one is reused; when it does arrive, during a later tick, it is applied then (as a
 real servo amplifier keeps the newest reference it was sent), unless a newer
 one came first. After ``watchdog_s`` without any command the servos hold the
 last posture and the status says ``watchdog``.
@@ -54,8 +56,11 @@ class SimService:
         faults = NetFaults(nf.drop, nf.delay_s, nf.jitter_s, nf.duplicate, nf.reorder, seed=cfg.sim.seed + 1)
         delay = plant_delay_ticks(cfg.sim)
         lockstep = cfg.sim.mode == "lockstep"
-        self.pipelined = lockstep and cfg.sim.pipeline and delay >= 1 and not faults.active
-        """Lockstep: tick k is stepped while the controller answers it (its command acts a tick later)."""
+        # realtime: network faults touch the sensor topic only, and nothing is resent
+        self.pipelined = cfg.sim.pipeline and delay >= 1 and not (lockstep and faults.active)
+        """Tick k is stepped while the controller answers it (its command acts a
+        tick later): lockstep overlaps the two processes; realtime gives the
+        answer a whole tick before the physics needs it."""
         self.emu = Emulator(cfg.sim, reset_count=boot, lead=1 if self.pipelined else 0)
         self.wake = threading.Event()
         # lockstep answers every tick in order: queue the commands; realtime wants the latest
@@ -86,6 +91,8 @@ class SimService:
         """Realtime: commands applied a tick or more after their own tick."""
         self.applied_tick = -1
         """The tick of the command the servos follow now (-1: none since the reset)."""
+        self._early: wire.Command | None = None
+        """Realtime: a command that came before its tick (its predecessor late or lost)."""
         self.lead_ticks = 0
         """Pipelined lockstep: ticks stepped before any command was due (the first after a reset)."""
         self.overruns = 0
@@ -189,13 +196,16 @@ class SimService:
         while True:
             p = self.cmd_in.take()
             if p is None:
-                return None
-            try:
-                cmd = wire.decode(p, wire.Command)
-            except wire.WireError as ex:
-                self.bad += 1
-                log.debug("bad command: %s", ex)
-                continue
+                if self._early is None or self._early.tick > need:
+                    return None
+                cmd, self._early = self._early, None  # realtime: its tick has come
+            else:
+                try:
+                    cmd = wire.decode(p, wire.Command)
+                except wire.WireError as ex:
+                    self.bad += 1
+                    log.debug("bad command: %s", ex)
+                    continue
             if cmd.reset_count != e.reset_count or cmd.tick < need:
                 late = cmd.reset_count == e.reset_count and self.applied_tick < cmd.tick
                 if late and isinstance(self.cmd_in, Latest):
@@ -206,7 +216,9 @@ class SimService:
                 if isinstance(self.cmd_in, Fifo):
                     self.cmd_in.put_back(p)
                 else:
-                    self.stale += 1
+                    # realtime: the one before it is late or lost; this one
+                    # keeps its own tick (the servos never act ahead of time)
+                    self._early = cmd
                 return None
             return cmd
 
@@ -347,11 +359,15 @@ class SimService:
     def run_realtime(self, stop: threading.Event) -> None:
         """Ticks on absolute deadlines (``next += dt``). Each tick: publish the
         sensors prepared for this deadline (sleeping, then spinning the last
-        ``spin_s``); take the command answering them as soon as it arrives, or
-        at the cutoff (the deadline minus the time a step takes); step the
-        physics and prepare the next sensors in the slack before the next
-        deadline. A command missing at the cutoff is counted late and the
-        previous one is reused; the watchdog holds the servos after ``watchdog_s``."""
+        ``spin_s``); take the command this tick's physics needs as soon as it
+        arrives, or at the cutoff (the next deadline minus the time a step
+        takes); step the physics and prepare the next sensors in the slack
+        before the next deadline. Pipelined (an actuation delay of a tick or
+        more) that command is the one answering the previous tick's sensors,
+        which so has a whole tick more to arrive; else the one answering the
+        sensors just published. A command missing at the cutoff is counted
+        late and the previous one is reused; the watchdog holds the servos
+        after ``watchdog_s``."""
         from liptrack.realtime import GcPause, tick_thread
 
         self.announce_plant()
@@ -370,15 +386,21 @@ class SimService:
                 self.maybe_status()
                 next_deadline = deadline + dt
                 cutoff = next_deadline - min(0.8 * dt, 1.5 * budget + 0.0003)
+                # the command this tick's physics runs with: the one answering
+                # the sensors just published or, pipelined, the tick before's
+                # (none yet in the first tick after a reset)
+                want = self.emu.tick - self.emu.lead
                 cmd = None
                 reset = False
                 while True:
                     if self.handle_requests():
                         reset = True
                         break
+                    if want < 0:
+                        break
                     cmd = self.take_command()
                     if cmd is not None:
-                        if cmd.tick == self.emu.tick:
+                        if cmd.tick == want:
                             break
                         # the previous tick's command, after its cutoff: the servos
                         # take it now; this tick's may still come
@@ -392,12 +414,15 @@ class SimService:
                 if reset:  # the robot restarted: its tick 0 now
                     self.last_cmd_wall = time.monotonic()
                     self.applied_tick = -1
+                    self._early = None
                     self._prepare_sensors()
                     deadline = time.perf_counter()
                     continue
                 now = time.monotonic()
                 if cmd is not None:
                     self.apply(cmd, late=False)
+                elif want < 0:
+                    self.lead_ticks += 1
                 elif self.state == "running":
                     self.late += 1  # reuse the previous command this tick
                     if now - self.last_cmd_wall > sc.watchdog_s:

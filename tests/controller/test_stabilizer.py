@@ -205,3 +205,41 @@ def test_ten_step_walk_over_seeds(kin, seed, start_tick):
     tr = emu.truth()
     assert core.state == "standing" and tr.base_pos[0] > 2.2 and tr.base_pos[2] > 0.8
     assert [e for e in core.events if e[0] == "pattern_start"]
+
+
+@pytest.mark.integration
+def test_missed_sensor_ticks_keep_calibration_and_the_pattern_on_the_robot_clock(kin):
+    """Realtime can miss a sensor tick (the controller answers only the newest
+    sensors): the calibration still happens when its own tick is the one
+    missed, and the walk plays the pattern sample of the robot's tick, not of
+    the number of ticks the controller ran (that slowed the walk down behind
+    its pattern: 62 missed ticks made the demo's truth CoM rms 24 mm, not 7)."""
+    from controller.motion.pattern_io import builtin_cached
+
+    cfg = Config()
+    core, emu = Core(cfg, kin), Emulator(cfg.sim)
+    n_cal = round(cfg.controller.calibrate_s / 0.005)
+    missed = 0
+    pat = builtin_cached("walk", kin)
+    samples = {}
+    for _ in range(int(4.0 / 0.005) + int(pat.duration / 0.005) + 200):
+        s = emu.sensors()
+        if s.tick == n_cal or (core.state == "walking" and s.tick % 37 == 0):
+            missed += 1  # this tick's sensors never reach the controller: the servos keep the last command
+        else:
+            core.last_tick = s.tick
+            was = core.state
+            emu.set_command(core.step(s))
+            if was == "walking":
+                samples[s.tick] = core.k
+        if core.state == "standing" and core.pattern is None and core.queued is None:
+            core.queued, core.queued_name = ("file", pat), "walk"
+        emu.step()
+        assert core.state != "fallen", core.reason
+    assert "calibrated" in [e[0] for e in core.events]
+    ticks = sorted(samples)
+    assert missed > 50 and len(ticks) > 2000
+    # one pattern sample per robot tick, from the first walking tick
+    assert all(samples[t] == min(t - ticks[0], pat.n - 1) for t in ticks)
+    tr = emu.truth()
+    assert core.state == "standing" and tr.base_pos[0] > 2.2

@@ -133,12 +133,33 @@ def test_realtime_200hz_and_watchdog():
         assert stop(sim, signal.SIGTERM) < 4.0  # measured 0.1-0.5 s
 
 
-def test_realtime_late_commands_are_applied_a_tick_late_not_dropped():
-    """A controller whose every answer misses its tick's cutoff (here: the
-    command for tick k is sent only once the sensors of k+1 are in): the
-    servos follow each command from the next tick on, as a real servo keeps
-    the newest reference; no watchdog, nothing dropped; an older command than
-    the one applied is dropped as stale."""
+def _answer_behind(s, net, sens, pub, hold, behind, seconds):
+    """Answer each sensor tick k only once the sensors of k + ``behind`` are
+    in; the send times, for the client's own pauses."""
+    answered = sens.snapshot()[-1].tick
+    t_end = time.monotonic() + seconds
+    sent_at = []
+    while time.monotonic() < t_end:
+        latest = sens.snapshot()[-1]
+        for t in range(answered + 1, latest.tick - behind + 1):
+            pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=latest.reset_count)))
+            answered = t
+            sent_at.append(time.monotonic())
+        time.sleep(0.0005)
+    st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+    # the watchdog trips only where this client itself paused (a loaded
+    # machine can stall a test process): never while commands keep coming
+    pauses = int(np.sum(np.diff(sent_at) > 0.05))
+    return st, pauses, answered
+
+
+def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_dropped():
+    """Realistic plant (a command acts a tick after the sensors it answers):
+    an answer to tick k sent once the sensors of k+1 are in is on time (the
+    physics needs it only for tick k+1: the emulator gives it a whole tick).
+    One sent only once k+2 is in misses its cutoff: the servos follow it from
+    the next tick on, as a real servo keeps the newest reference; no watchdog,
+    nothing dropped; an older command than the one applied is dropped as stale."""
     net = Net()
     sim = spawn(["simrobot", *net.args, "--mode", "realtime", "--watchdog", "0.1"])
     with services(sim), client(net, listen=False) as s:
@@ -150,25 +171,24 @@ def test_realtime_late_commands_are_applied_a_tick_late_not_dropped():
             time.sleep(0.001)
         hold = list(sens.snapshot()[0].q)
         hold[j] += 0.3  # visible in the encoders only if the commands are applied
-        answered = sens.snapshot()[-1].tick
-        t_end = time.monotonic() + 2.0
-        sent_at = []
-        while time.monotonic() < t_end:
-            latest = sens.snapshot()[-1]
-            for t in range(answered + 1, latest.tick):  # every tick but the newest: late
-                pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=latest.reset_count)))
-                answered = t
-                sent_at.append(time.monotonic())
-            time.sleep(0.0005)
-        st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-        # the watchdog trips only where this client itself paused (a loaded
-        # machine can stall a test process): never while commands keep coming
-        pauses = int(np.sum(np.diff(sent_at) > 0.05))
-        assert st.state == "running" and st.watchdog_trips <= pauses, (st, pauses)
-        assert st.late_applied > 0.8 * st.ticks_total - 100  # about all of them, after the ~0.1 s start
-        assert st.stale_commands == 0
+        # one tick behind: on time
+        st0, pauses, _ = _answer_behind(s, net, sens, pub, hold, 1, 2.0)
+        assert st0.state == "running" and st0.watchdog_trips <= pauses, (st0, pauses)
+        # a client stalled by a loaded machine misses some; the rest are on time
+        assert st0.commands_applied > 0.8 * st0.ticks_total - 100, st0
+        assert st0.late_commands < 0.2 * st0.ticks_total, st0
         assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02  # the servos follow
+        # two ticks behind: every one late, applied a tick late
+        hold[j] -= 0.6
+        st, pauses, answered = _answer_behind(s, net, sens, pub, hold, 2, 2.0)
+        assert st.state == "running" and st.watchdog_trips <= pauses + st0.watchdog_trips, (st, pauses)
+        late = st.late_applied - st0.late_applied
+        assert late > 0.8 * (st.ticks_total - st0.ticks_total) - 10, (st0, st)
+        assert st.commands_applied - st0.commands_applied < 10, (st0, st)
+        assert st.stale_commands == 0
+        assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02
         # an answer older than the one applied: dropped
+        latest = sens.snapshot()[-1]
         pub.put(wire.encode(wire.Command(tick=answered - 5, q_ref=hold, reset_count=latest.reset_count)))
         time.sleep(0.2)
         st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
