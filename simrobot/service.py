@@ -398,14 +398,20 @@ class SimService:
                         break
                     if want < 0:
                         break
-                    cmd = self.take_command()
-                    if cmd is not None:
-                        if cmd.tick == want:
-                            break
-                        # the previous tick's command, after its cutoff: the servos
-                        # take it now; this tick's may still come
-                        self.apply(cmd, late=True)
-                        cmd = None
+                    got = self.take_command()
+                    if got is not None:
+                        if got.tick == want:
+                            cmd = got
+                        else:
+                            # an earlier tick's command, after its cutoff: the servos
+                            # take it now; this tick's may still come
+                            self.apply(got, late=True)
+                    # pipelined, the step also waits for the answer to the sensors
+                    # just sent (or the cutoff): stepping at once took the CPU the
+                    # two processes' messages needed (answers came 4 ms after the
+                    # sensors, p50, instead of 2)
+                    if cmd is not None and (self.emu.lead == 0 or self._early is not None):
+                        break
                     remaining = cutoff - time.perf_counter()
                     if remaining <= 0.0:
                         break

@@ -9,6 +9,7 @@ is complete.
 
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 import sys
@@ -19,6 +20,8 @@ from dataclasses import dataclass
 from liptrack.config import Config
 from liptrack.lab.run import default_record_path, stop_procs
 from liptrack.net import open_session
+
+log = logging.getLogger("liptrack")
 
 
 @dataclass
@@ -64,6 +67,15 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
         common += ["--config", opts.config]
     procs: dict[str, subprocess.Popen] = {}
     with open_session(net):
+        # this session is the meeting point: every message between the services
+        # passes through its router's threads, so they get the services' I/O
+        # priority (else the recorder and the dashboard delayed the sensors on
+        # their way to the controller: 4 ms at p90)
+        from liptrack.realtime import io_threads
+
+        io_prio = max(0, cfg.controller.rt_priority - 5)
+        for r in io_threads(io_prio).refused:
+            log.warning("realtime: %s refused; the services' messages may wait", r)
         if not opts.no_record:
             out = opts.record or str(default_record_path(cfg.recorder.folder))
             procs["recorder"] = _spawn(["record", *common, "--out", out, "-q"])
@@ -81,8 +93,12 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
             procs["dashboard"] = _spawn(["dashboard", *common, "--port", str(opts.dashboard_port), "-q"])
             print(f"dashboard: http://127.0.0.1:{opts.dashboard_port}  (Ctrl-C stops everything)", flush=True)
         code = 0
+        n = 0
         while not stop.is_set():
             stop.wait(0.5)
+            n += 1
+            if n % 4 == 0:  # Zenoh starts its rx/tx threads as the services connect
+                io_threads(io_prio)
             for name, p in procs.items():
                 if p.poll() is not None:
                     print(f"liptrack up: {name} exited with code {p.returncode}; stopping", file=sys.stderr)
