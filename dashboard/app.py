@@ -113,6 +113,14 @@ class Dashboard:
             self.terrain_handle = self.server.scene.add_mesh_simple("/terrain", m[0], m[1], color=(140, 140, 130))
 
     def draw(self, scene: Scene, tele: wire.Telemetry | None) -> None:
+        if "com_ground" in scene.points:
+            self.live.trail_com.append(scene.points["com_ground"].copy())
+        if "zmp_meas" in scene.points:
+            self.live.trail_zmp.append(scene.points["zmp_meas"].copy())
+        if not self.server.get_clients():
+            # nobody watches: the scene's setters (a message each) cost a third
+            # of a core at 30 Hz; a browser that connects gets the next frame
+            return
         with self.server.atomic():
             for name, (p, R) in scene.bodies.items():
                 h = self.body_handles.get(name)
@@ -129,10 +137,6 @@ class Dashboard:
                 self.poly_handle.points = np.stack([P, np.roll(P, -1, axis=0)], axis=1)
             if scene.forces:
                 self.force_handle.points = np.array([[o, o + f / 1000.0] for o, f in scene.forces.values()])
-            if "com_ground" in scene.points:
-                self.live.trail_com.append(scene.points["com_ground"].copy())
-            if "zmp_meas" in scene.points:
-                self.live.trail_zmp.append(scene.points["zmp_meas"].copy())
             if len(self.live.trail_com) > 2:
                 T = np.array(self.live.trail_com) + np.array([0, 0, 0.004])
                 self.trail_handle.points = np.stack([T[:-1], T[1:]], axis=1)
@@ -557,7 +561,7 @@ class Dashboard:
                     self.draw(sc, live.tele)
                 if self.gui_follow.value and live.truth is not None:
                     self.follow_camera(live.truth.base_pos)
-                if now - last_plot > 0.25:
+                if now - last_plot > 0.25 and self.server.get_clients():
                     last_plot = now
                     with live.lock:
                         for key, h in self.plots.items():
