@@ -107,7 +107,11 @@ def _tick_thread(priority: int = 0, cpu: int | None = None, lock_memory: bool = 
 
 ZENOH_THREADS = ("net-", "app-", "rx-", "tx-")
 """Name prefixes of the threads of Zenoh's runtimes that receive and deliver
-messages (subscriber callbacks run there)."""
+messages."""
+
+CALLBACK_THREADS = "pyo3-closure"
+"""In the Python name of the threads zenoh-python runs the subscriber and
+queryable callbacks in (their OS name is the interpreter's)."""
 
 
 def io_threads(priority: int) -> RealtimeReport:
@@ -141,8 +145,19 @@ def io_threads(priority: int) -> RealtimeReport:
             except OSError:
                 rep.refused.append(f"SCHED_FIFO for the Zenoh thread {name}")
                 break
+    # the Python threads running the callbacks: at SCHED_OTHER a busy
+    # browser delayed the sensors' delivery by tens of ms, and held the GIL
+    # the tick thread waited for (a priority inversion: 48 % of the ticks late)
+    for t in threading.enumerate():
+        if CALLBACK_THREADS in t.name and t.native_id is not None:
+            try:
+                os.sched_setscheduler(t.native_id, os.SCHED_FIFO, os.sched_param(priority))
+                n += 1
+            except OSError:
+                rep.refused.append(f"SCHED_FIFO for the callback thread {t.name}")
+                break
     if n:
-        rep.granted.append(f"SCHED_FIFO {priority} for {n} Zenoh I/O threads")
+        rep.granted.append(f"SCHED_FIFO {priority} for {n} Zenoh I/O and callback threads")
     return rep
 
 

@@ -88,3 +88,37 @@ def test_controller_without_root_warns_and_ticks(tmp_path):
     assert err.count("SCHED_FIFO (no permission") == 1  # once
     assert "Traceback" not in err
     shutil.rmtree(home, ignore_errors=True)
+
+
+def _may_use_fifo() -> bool:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except (OSError, AttributeError):
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
+
+
+@pytest.mark.skipif(not _may_use_fifo(), reason="SCHED_FIFO not permitted here (the fallback is tested above)")
+def test_io_threads_raise_the_zenoh_callback_threads():
+    """The Python threads zenoh-python runs callbacks in get the I/O priority
+    (at SCHED_OTHER a busy browser delayed the sensors and held the GIL the
+    tick waited for), and the Zenoh runtime's own threads too."""
+    import threading
+
+    from liptrack.config import NetworkConfig
+    from liptrack.net import Latest, open_session
+
+    net = Net()
+    switch = sys.getswitchinterval()
+    with open_session(NetworkConfig(robot=net.robot, endpoint=net.endpoint)) as s:
+        sub = s.declare_subscriber(net.keys.sensors, Latest())
+        rep = realtime.io_threads(7)
+        sys.setswitchinterval(switch)
+        callbacks = [t for t in threading.enumerate() if "pyo3-closure" in t.name]
+        assert callbacks, [t.name for t in threading.enumerate()]
+        for t in callbacks:
+            assert os.sched_getscheduler(t.native_id) == os.SCHED_FIFO, t.name
+            assert os.sched_getparam(t.native_id).sched_priority == 7
+        assert any("callback" in g for g in rep.granted), rep
+        sub.undeclare()
