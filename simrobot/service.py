@@ -13,9 +13,9 @@ Realtime: ticks on absolute wall-clock deadlines (``next += dt``). With the
 realistic plant's actuation delay (pipelined) the command answering sensors(k)
 is due at tick k+1's cutoff, so it has a whole tick and more to arrive; without
 one, at tick k's. A command that has not arrived by its cutoff is counted late
-and the previous one is reused; when it does arrive, during a later tick, it is applied then (as a
-real servo amplifier keeps the newest reference it was sent), unless a newer
-one came first. After ``watchdog_s`` without any command the servos hold the
+and the previous one is reused; when it does arrive, during a later tick, it
+is applied then (as a real servo amplifier keeps the newest reference it was
+sent), unless a newer one came first. After ``watchdog_s`` without any command the servos hold the
 last posture and the status says ``watchdog``.
 """
 
@@ -94,7 +94,7 @@ class SimService:
         self._early: wire.Command | None = None
         """Realtime: a command that came before its tick (its predecessor late or lost)."""
         self.lead_ticks = 0
-        """Pipelined lockstep: ticks stepped before any command was due (the first after a reset)."""
+        """Pipelined: ticks stepped before any command was due (the first after a reset)."""
         self.overruns = 0
         """Realtime: deadlines missed because a tick overran its period."""
         self.realtime_report: Any = None
@@ -407,9 +407,8 @@ class SimService:
                             # take it now; this tick's may still come
                             self.apply(got, late=True)
                     # pipelined, the step also waits for the answer to the sensors
-                    # just sent (or the cutoff): stepping at once took the CPU the
-                    # two processes' messages needed (answers came 4 ms after the
-                    # sensors, p50, instead of 2)
+                    # just sent (or the cutoff), so that it does not take the CPU
+                    # while the two processes exchange them
                     if cmd is not None and (self.emu.lead == 0 or self._early is not None):
                         break
                     remaining = cutoff - time.perf_counter()
