@@ -147,3 +147,39 @@ class Latest:
 
     def pending(self) -> bool:
         return self.payload is not None
+
+
+class MeetingPoint:
+    """The session that owns the meeting endpoint for a tool that starts the
+    services (``liptrack up``, bench, soak): a router with no callbacks of its
+    own, whose Zenoh threads run at the services' I/O priority, since every
+    message between the services passes through them (at normal priority the
+    recorder, the dashboard or a browser delayed them by milliseconds). The
+    tool's own subscriptions go through a client session (:func:`open_session`
+    with ``listen=False``), so their Python callbacks stay off that path.
+
+    Zenoh starts its rx/tx threads as peers connect: call :meth:`raise_threads`
+    again once the services are up."""
+
+    def __init__(self, net: NetworkConfig, io_priority: int) -> None:
+        self.session = open_session(net)
+        self.io_priority = io_priority
+        self._warned = False
+        self.raise_threads()
+
+    def raise_threads(self) -> None:
+        from liptrack.realtime import io_threads
+
+        refused = io_threads(self.io_priority).refused
+        if refused and not self._warned:  # once: without permission it stays refused
+            self._warned = True
+            log.warning("realtime: %s refused; the services' messages may wait", "; ".join(refused))
+
+    def close(self) -> None:
+        self.session.close()
+
+    def __enter__(self) -> MeetingPoint:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -206,15 +206,15 @@ def realtime_run(
     lock = threading.Lock()
     tmp = tempfile.mkdtemp(prefix="liptrack-bench-")
     from liptrack.config import NetworkConfig
-    from liptrack.realtime import io_threads
+    from liptrack.net import MeetingPoint
 
     net = NetworkConfig(robot=robot, endpoint=endpoint)
-    # the meeting point, as in liptrack up: a router with no callbacks of its
-    # own, its Zenoh threads at the services' I/O priority; the stamps come
-    # through a client session, so their Python callbacks never hold up the
-    # messages on their way between the services
-    with open_session(net) as _router, open_session(net, listen=False) as s:
-        io_prio = max(0, Config().controller.rt_priority - 5)
+    # the stamps come through a client session: their Python callbacks stay
+    # off the services' message path (liptrack.net.MeetingPoint)
+    with (
+        MeetingPoint(net, max(0, Config().controller.rt_priority - 5)) as meeting,
+        open_session(net, listen=False) as s,
+    ):
 
         def stamp(times: dict[int, float], msg_type: Any) -> Any:
             """A callback noting when each tick's first message of ``msg_type`` arrived."""
@@ -249,7 +249,7 @@ def realtime_run(
                 _wait_keys(s, {keys.alive_dashboard}, procs, 60.0, keys)
             if with_browser:
                 browser = _Browser(f"http://127.0.0.1:{port}")
-            io_threads(io_prio)  # the router's rx/tx threads exist once the services are connected
+            meeting.raise_threads()  # the router's rx/tx threads exist once the services are connected
             time.sleep(3.0)  # calibration and ramp
             with lock:
                 sens_t.clear()

@@ -9,7 +9,6 @@ is complete.
 
 from __future__ import annotations
 
-import logging
 import os
 import subprocess
 import sys
@@ -19,9 +18,7 @@ from dataclasses import dataclass
 
 from liptrack.config import Config
 from liptrack.lab.run import default_record_path, stop_procs
-from liptrack.net import open_session
-
-log = logging.getLogger("liptrack")
+from liptrack.net import MeetingPoint
 
 
 @dataclass
@@ -66,16 +63,9 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
     if opts.config:
         common += ["--config", opts.config]
     procs: dict[str, subprocess.Popen] = {}
-    with open_session(net):
-        # this session is the meeting point: every message between the services
-        # passes through its router's threads, so they get the services' I/O
-        # priority (else the recorder and the dashboard delayed the sensors on
-        # their way to the controller: 4 ms at p90)
-        from liptrack.realtime import io_threads
-
-        io_prio = max(0, cfg.controller.rt_priority - 5)
-        for r in io_threads(io_prio).refused:
-            log.warning("realtime: %s refused; the services' messages may wait", r)
+    # sensors on their way to the controller took 4 ms at p90 through a router
+    # at normal priority, beside the recorder and the dashboard
+    with MeetingPoint(net, max(0, cfg.controller.rt_priority - 5)) as meeting:
         if not opts.no_record:
             out = opts.record or str(default_record_path(cfg.recorder.folder))
             procs["recorder"] = _spawn(["record", *common, "--out", out, "-q"])
@@ -98,7 +88,7 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
             stop.wait(0.5)
             n += 1
             if n % 4 == 0:  # Zenoh starts its rx/tx threads as the services connect
-                io_threads(io_prio)
+                meeting.raise_threads()
             for name, p in procs.items():
                 if p.poll() is not None:
                     print(f"liptrack up: {name} exited with code {p.returncode}; stopping", file=sys.stderr)
