@@ -158,12 +158,16 @@ class MeetingPoint:
     tool's own subscriptions go through a client session (:func:`open_session`
     with ``listen=False``), so their Python callbacks stay off that path.
 
-    Zenoh starts its rx/tx threads as peers connect: call :meth:`raise_threads`
-    again once the services are up."""
+    ``tick_priority``: the services' tick priority (``controller.rt_priority``);
+    the threads get the services' I/O priority, derived from it. Zenoh starts
+    its rx/tx threads as peers connect: call :meth:`raise_threads` again once
+    the services are up (cheap: a look at this process's threads)."""
 
-    def __init__(self, net: NetworkConfig, io_priority: int) -> None:
+    def __init__(self, net: NetworkConfig, tick_priority: int) -> None:
+        from liptrack.realtime import io_priority
+
         self.session = open_session(net)
-        self.io_priority = io_priority
+        self.io_priority = io_priority(tick_priority)
         self._warned = False
         self.raise_threads()
 

@@ -45,10 +45,16 @@ def _libc() -> ctypes.CDLL | None:
         return None
 
 
+def io_priority(tick_priority: int) -> int:
+    """The SCHED_FIFO priority of the Zenoh I/O threads beside a tick thread of
+    ``tick_priority``: just below it (0: none)."""
+    return max(0, tick_priority - 5) if tick_priority else 0
+
+
 def tick_thread(priority: int = 0, cpu: int | None = None, lock_memory: bool = False) -> RealtimeReport:
-    """See below; also gives this process's Zenoh I/O threads ``priority - 5``."""
+    """See below; also gives this process's Zenoh I/O threads :func:`io_priority`."""
     rep = _tick_thread(priority, cpu, lock_memory)
-    io = io_threads(max(0, priority - 5) if priority else 0)
+    io = io_threads(io_priority(priority))
     rep.granted += io.granted
     rep.refused += io.refused
     return rep

@@ -187,10 +187,11 @@ class SimService:
     def take_command(self) -> wire.Command | None:
         """The command answering the tick the physics needs next (the current
         tick, or the one before when pipelined), if it has arrived and is valid;
-        a newer one waits its turn. Older ones are dropped as stale, except in
-        realtime: there one newer than the command applied now is returned (a
-        late command, still the controller's newest reference; the caller
-        tells it by its tick)."""
+        a newer one waits its turn (lockstep: back in the queue; realtime: in
+        ``_early``). Older ones are dropped as stale, except in realtime: there
+        one newer than the command applied now is returned (a late command,
+        still the controller's newest reference; the caller tells it by its
+        tick)."""
         e = self.emu
         need = max(e.tick - e.lead, 0)
         while True:

@@ -212,7 +212,7 @@ def realtime_run(
     # the stamps come through a client session: their Python callbacks stay
     # off the services' message path (liptrack.net.MeetingPoint)
     with (
-        MeetingPoint(net, max(0, Config().controller.rt_priority - 5)) as meeting,
+        MeetingPoint(net, Config().controller.rt_priority) as meeting,
         open_session(net, listen=False) as s,
     ):
 

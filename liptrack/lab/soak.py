@@ -36,7 +36,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
     # its own subscriptions through a client session: their Python callbacks
     # stay off the services' message path (liptrack.net.MeetingPoint)
     with (
-        MeetingPoint(net, max(0, Config().controller.rt_priority - 5)) as meeting,
+        MeetingPoint(net, Config().controller.rt_priority) as meeting,
         open_session(net, listen=False) as s,
     ):
 

@@ -65,7 +65,7 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
     procs: dict[str, subprocess.Popen] = {}
     # sensors on their way to the controller took 4 ms at p90 through a router
     # at normal priority, beside the recorder and the dashboard
-    with MeetingPoint(net, max(0, cfg.controller.rt_priority - 5)) as meeting:
+    with MeetingPoint(net, cfg.controller.rt_priority) as meeting:
         if not opts.no_record:
             out = opts.record or str(default_record_path(cfg.recorder.folder))
             procs["recorder"] = _spawn(["record", *common, "--out", out, "-q"])
@@ -83,12 +83,9 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
             procs["dashboard"] = _spawn(["dashboard", *common, "--port", str(opts.dashboard_port), "-q"])
             print(f"dashboard: http://127.0.0.1:{opts.dashboard_port}  (Ctrl-C stops everything)", flush=True)
         code = 0
-        n = 0
         while not stop.is_set():
             stop.wait(0.5)
-            n += 1
-            if n % 4 == 0:  # Zenoh starts its rx/tx threads as the services connect
-                meeting.raise_threads()
+            meeting.raise_threads()  # Zenoh starts its rx/tx threads as the services connect
             for name, p in procs.items():
                 if p.poll() is not None:
                     print(f"liptrack up: {name} exited with code {p.returncode}; stopping", file=sys.stderr)
