@@ -375,7 +375,8 @@ class Dashboard:
 
     def _build_param_controls(self) -> None:
         g = self.server.gui
-        with self.gui_param_box:
+        # one group: the browser lays the panel out once, not once per control
+        with self.server.atomic(), self.gui_param_box:
             for name, d in self.form.describe.items():
                 v = self.form.shown(name)
                 label = (f"{name} [{d['unit']}]" if d.get("unit") else name) + self.form.label_note(name)

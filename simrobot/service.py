@@ -369,12 +369,14 @@ class SimService:
         sensors just published. A command missing at the cutoff is counted
         late and the previous one is reused; the watchdog holds the servos
         after ``watchdog_s``."""
-        from liptrack.realtime import GcPause, tick_thread
+        from liptrack.realtime import GcPause, io_priority, io_threads, tick_thread
 
         self.announce_plant()
         sc = self.scfg
         dt = self.emu.dt
         self.realtime_report = tick_thread(sc.rt_priority, sc.rt_cpu)
+        io_prio = io_priority(sc.rt_priority)
+        last_raise = time.perf_counter()
         gcp = GcPause()
         self.last_cmd_wall = time.monotonic()
         self.state = "waiting"
@@ -440,6 +442,11 @@ class SimService:
                 gcp.idle()
                 # to the next deadline: sleep, then spin the last part
                 now_p = time.perf_counter()
+                if io_prio and now_p - last_raise > 2.0 and next_deadline - now_p > 0.002:
+                    # the meeting point's Zenoh threads for each peer start as
+                    # the peer connects: give them the I/O priority too
+                    io_threads(io_prio)
+                    last_raise = now_p
                 if now_p > next_deadline + dt:
                     # overloaded: skip the missed deadlines instead of bursting
                     missed = int((now_p - next_deadline) // dt)

@@ -59,11 +59,12 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 5.0) -
 
 
 @contextlib.contextmanager
-def services(*procs: subprocess.Popen) -> Iterator[None]:
+def services(*procs: subprocess.Popen | list[subprocess.Popen]) -> Iterator[None]:
+    """Stop these processes on exit; a list given is read then (it may grow inside)."""
     try:
         yield
     finally:
-        for p in procs:
+        for p in [q for x in procs for q in (x if isinstance(x, list) else [x])]:
             try:
                 stop(p)
             except subprocess.TimeoutExpired:

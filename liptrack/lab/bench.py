@@ -192,7 +192,7 @@ def realtime_run(
     """Sim and controller in realtime; a subscriber measures period jitter and
     sensor-to-command latency; the emulator counts the ticks that ran without a
     command. ``with_browser`` opens the dashboard in headless Chromium."""
-    from liptrack.lab.run import _spawn, _wait_keys, free_port, stop_procs
+    from liptrack.lab.run import _spawn, _wait_keys, free_port, spawn_meeting_sim, stop_procs
     from liptrack.net import open_session
 
     robot = f"bench{int(time.time() * 1000) % 100000}"
@@ -206,15 +206,11 @@ def realtime_run(
     lock = threading.Lock()
     tmp = tempfile.mkdtemp(prefix="liptrack-bench-")
     from liptrack.config import NetworkConfig
-    from liptrack.net import MeetingPoint
 
     net = NetworkConfig(robot=robot, endpoint=endpoint)
-    # the stamps come through a client session: their Python callbacks stay
-    # off the services' message path (liptrack.net.MeetingPoint)
-    with (
-        MeetingPoint(net, Config().controller.rt_priority) as meeting,
-        open_session(net, listen=False) as s,
-    ):
+    # the emulator owns the meeting endpoint (spawn_meeting_sim); the stamps
+    # come through this process's session, which only connects
+    with open_session(net, listen=False) as s:
 
         def stamp(times: dict[int, float], msg_type: Any) -> Any:
             """A callback noting when each tick's first message of ``msg_type`` arrived."""
@@ -235,11 +231,11 @@ def realtime_run(
             s.declare_subscriber(keys.command, stamp(cmd_t, wire.Command)),
         ]
         try:
+            spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys, procs)
             if with_recorder:
                 from liptrack.session.recorder_proc import spawn_recorder
 
                 procs.append(spawn_recorder(robot, endpoint, str(Path(tmp) / "bench.mcap")))
-            procs.append(_spawn(["simrobot", *common, "--mode", "realtime"], True))
             procs.append(_spawn(["controller", *common, "--mode", "realtime"], True))
             port = free_port()
             if with_dashboard:
@@ -249,7 +245,6 @@ def realtime_run(
                 _wait_keys(s, {keys.alive_dashboard}, procs, 60.0, keys)
             if with_browser:
                 browser = _Browser(f"http://127.0.0.1:{port}")
-            meeting.raise_threads()  # the router's rx/tx threads exist once the services are connected
             time.sleep(3.0)  # calibration and ramp
             with lock:
                 sens_t.clear()

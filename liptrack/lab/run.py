@@ -136,6 +136,28 @@ def _spawn(args: list[str], quiet: bool) -> subprocess.Popen:
     )
 
 
+def spawn_meeting_sim(
+    session: Any, args: list[str], quiet: bool, keys: wire.Keys, procs: list[subprocess.Popen], timeout: float = 60.0
+) -> subprocess.Popen:
+    """Start the emulator first and wait until it is up: it owns the meeting
+    endpoint, so the controller links to it directly, one hop each way (the
+    realtime tools: ``liptrack up``, bench, soak).
+
+    ``session``: the tool's own session, opened with ``listen=False`` (it
+    connects, with retry, once the emulator listens). The services started
+    afterwards connect to the emulator. Through a separate router process
+    each sensor message and each command took a hop more, and in real time
+    that hop needed a core while the two tick threads held both: measured
+    with ``liptrack up --autostart walk``, 30 s, alternating runs on the
+    2-core VM, late commands 219-868 through the router, 73-197 with the
+    emulator as the meeting point (three pairs; the VM's own slowdowns varied
+    more than that between other pairs)."""
+    p = _spawn(args, quiet)
+    procs.append(p)
+    _wait_keys(session, {keys.alive_sim}, procs, timeout, keys)
+    return p
+
+
 def stop_procs(procs: list[subprocess.Popen], timeout: float = 3.0) -> None:
     for p in procs:
         if p.poll() is None:

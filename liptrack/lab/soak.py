@@ -14,10 +14,10 @@ import msgspec
 import numpy as np
 
 from liptrack import wire
-from liptrack.config import Config, NetworkConfig
-from liptrack.lab.run import _query, _query_json, _spawn, _wait_keys, free_port, stop_procs
+from liptrack.config import NetworkConfig
+from liptrack.lab.run import _query, _query_json, _spawn, _wait_keys, free_port, spawn_meeting_sim, stop_procs
 from liptrack.memstats import rss_kb
-from liptrack.net import MeetingPoint, open_session
+from liptrack.net import open_session
 
 
 def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str, Any]:
@@ -33,12 +33,9 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
     ctrl_mem: list[dict[str, float]] = []
     fell = 0
     net = NetworkConfig(robot=robot, endpoint=endpoint)
-    # its own subscriptions through a client session: their Python callbacks
-    # stay off the services' message path (liptrack.net.MeetingPoint)
-    with (
-        MeetingPoint(net, Config().controller.rt_priority) as meeting,
-        open_session(net, listen=False) as s,
-    ):
+    # the emulator owns the meeting endpoint (spawn_meeting_sim); this
+    # process's session only connects, so its callbacks stay off the path
+    with open_session(net, listen=False) as s:
 
         def on_sens(sample: Any) -> None:
             try:
@@ -50,14 +47,14 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
 
         sub = s.declare_subscriber(keys.sensors, on_sens)
         try:
-            procs["sim"] = _spawn(["simrobot", *common, "--mode", "realtime"], True)
+            plist: list[Any] = []
+            procs["sim"] = spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys, plist)
             procs["controller"] = _spawn(["controller", *common, "--mode", "realtime"], True)
             if record:
                 from liptrack.session.recorder_proc import spawn_recorder
 
                 procs["recorder"] = spawn_recorder(robot, endpoint, f"/tmp/{robot}.mcap")
             _wait_keys(s, {keys.alive_sim, keys.alive_ctrl}, list(procs.values()), 60.0, keys)
-            meeting.raise_threads()  # the router's rx/tx threads exist once the services are connected
             # the first sample once the controller ticks: its tick thread locks
             # its memory (mlockall, where permitted) when it starts, a one-off
             # step in RSS that is not growth
@@ -75,7 +72,6 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
             while time.monotonic() < end:
                 now = time.monotonic()
                 if now >= next_sample:
-                    meeting.raise_threads()  # a peer that connected since
                     st = _query(s, keys.sim_control, wire.SimControlRequest(op="status"), wire.SimControlReply)
                     samples.append(
                         {

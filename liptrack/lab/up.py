@@ -1,8 +1,8 @@
 """``liptrack up``: the whole system on this machine, in real time.
 
-Starts a Zenoh session that owns the meeting endpoint (so the services can be
-restarted without cutting the others off), then the emulator, the controller,
-the session recorder and the dashboard as separate processes; prints where
+Starts the emulator first (it owns the meeting endpoint: the controller links
+to it directly), then the session recorder, the controller and the dashboard,
+as separate processes; prints where
 the dashboard is; on Ctrl-C stops them, the recorder last so the session file
 is complete.
 """
@@ -13,12 +13,12 @@ import os
 import subprocess
 import sys
 import threading
-import time
 from dataclasses import dataclass
 
+from liptrack import wire
 from liptrack.config import Config
-from liptrack.lab.run import default_record_path, stop_procs
-from liptrack.net import MeetingPoint
+from liptrack.lab.run import _wait_keys, default_record_path, stop_procs
+from liptrack.net import open_session
 
 
 @dataclass
@@ -57,24 +57,34 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
         warm_pattern(opts.autostart, cfg.controller.dt)
         if stop.is_set():
             return 0
+    keys = wire.Keys(net.robot)
     common = ["--robot", net.robot, "--endpoint", net.endpoint]
     for c in net.connect:
         common += ["--connect", c]
     if opts.config:
         common += ["--config", opts.config]
     procs: dict[str, subprocess.Popen] = {}
-    # sensors on their way to the controller took 4 ms at p90 through a router
-    # at normal priority, beside the recorder and the dashboard
-    with MeetingPoint(net, cfg.controller.rt_priority) as meeting:
-        if not opts.no_record:
-            out = opts.record or str(default_record_path(cfg.recorder.folder))
-            procs["recorder"] = _spawn(["record", *common, "--out", out, "-q"])
-            print(f"recording: {out}", flush=True)
-            time.sleep(1.0)
+    # the emulator owns the meeting endpoint: the controller links to it
+    # directly (liptrack.lab.run.spawn_meeting_sim); this process only connects
+    with open_session(net, listen=False) as session:
         sim = ["sim", *common, "--mode", "realtime", "-q"]
         if opts.terrain:
             sim += ["--terrain", opts.terrain]
         procs["sim"] = _spawn(sim)
+        try:
+            _wait_keys(session, {keys.alive_sim}, [procs["sim"]], 60.0, keys)
+        except RuntimeError as e:
+            print(f"liptrack up: the emulator did not start: {e}", file=sys.stderr)
+            stop_procs(list(procs.values()))
+            return 1
+        if not opts.no_record:
+            out = opts.record or str(default_record_path(cfg.recorder.folder))
+            procs["recorder"] = _spawn(["record", *common, "--out", out, "-q"])
+            print(f"recording: {out}", flush=True)
+            try:
+                _wait_keys(session, {keys.alive_recorder}, [procs["recorder"]], 30.0, keys)
+            except RuntimeError as e:
+                print(f"liptrack up: the recorder did not start: {e}", file=sys.stderr)
         ctrl = ["controller", *common, "--mode", "realtime", "-q"]
         if opts.autostart:
             ctrl += ["--autostart", opts.autostart]
@@ -85,7 +95,6 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
         code = 0
         while not stop.is_set():
             stop.wait(0.5)
-            meeting.raise_threads()  # Zenoh starts its rx/tx threads as the services connect
             for name, p in procs.items():
                 if p.poll() is not None:
                     print(f"liptrack up: {name} exited with code {p.returncode}; stopping", file=sys.stderr)

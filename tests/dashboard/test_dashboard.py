@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -121,7 +122,7 @@ def _have_browser() -> str | None:
 
 @pytest.mark.integration
 def test_dashboard_end_to_end(tmp_path):
-    from helpers import Net, client, query, require, services, spawn, wait_alive
+    from helpers import Net, client, query, require, services, spawn, stop, wait_alive
 
     require(_have_browser())
     from playwright.sync_api import sync_playwright
@@ -135,12 +136,9 @@ def test_dashboard_end_to_end(tmp_path):
     net = Net()
     port = free_port()
     with client(net) as s:
-        # realtime, as people use the dashboard (lockstep would take both cores from the browser)
-        sim = spawn(["simrobot", *net.args, "--mode", "realtime"])
-        ctrl = spawn(["controller", *net.args, "--mode", "realtime"])
         # a slower refresh than the default 30 Hz: the software-rendered browser shares 2 cores here
         conf = tmp_path / "dash.toml"
-        conf.write_text("[dashboard]\nrate_hz = 10.0\n")
+        conf.write_text("[dashboard]\nrate_hz = 4.0\n")
         dash = subprocess.Popen(
             [sys.executable, "-m", "dashboard", *net.args, "--port", str(port), "--config", str(conf)],
             cwd=tmp_path,
@@ -148,8 +146,8 @@ def test_dashboard_end_to_end(tmp_path):
             stderr=subprocess.PIPE,
             start_new_session=True,
         )
-        with services(sim, ctrl, dash):
-            wait_alive(s, net.keys.alive_ctrl)
+        procs = [dash]
+        with services(procs):
             wait_alive(s, net.keys.alive_dashboard)
             with sync_playwright() as pw:
                 b = pw.chromium.launch(
@@ -164,13 +162,30 @@ def test_dashboard_end_to_end(tmp_path):
                         "--disable-sync",
                     ],
                 )
-                page = b.new_page(viewport={"width": 1000, "height": 700})
+                # small: Chromium draws WebGL on the CPU here (SwiftShader); at 1000 x 700 a
+                # page script waited 75-125 s for the renderer beside the realtime robot
+                page = b.new_page(viewport={"width": 640, "height": 400})
+                # the tick threads run first (SCHED_FIFO): beside them the browser got
+                # too little CPU for Playwright's 30 s default, for 17-90 s at a time
+                page.set_default_timeout(90_000)
+                # the page loads before the robot starts, as when someone opens the
+                # dashboard first: on 2 cores, loading it beside the two realtime
+                # tick threads took over 60 s of the software-rendered browser's time
                 page.goto(f"http://127.0.0.1:{port}/")
-                page.get_by_text("standing").first.wait_for(timeout=60000)
+                page.get_by_text("Tuning", exact=True).wait_for(timeout=60000)
+                # realtime, as people use the dashboard (lockstep would take both cores from the browser)
+                sim = spawn(["simrobot", *net.args, "--mode", "realtime"])
+                procs += [sim, spawn(["controller", *net.args, "--mode", "realtime"])]
+                wait_alive(s, net.keys.alive_ctrl)
+                # the status line, not the hidden Tuning tab's "foot_t_standing"
+                page.get_by_text(re.compile(r"Controller:\s*standing")).first.wait_for(timeout=180_000)
                 page.wait_for_timeout(1500)
                 img = _shot3d(page)
                 center = img[img.shape[0] // 4 : 3 * img.shape[0] // 4, img.shape[1] // 4 : 3 * img.shape[1] // 4]
                 assert len(np.unique(center.reshape(-1, center.shape[-1]), axis=0)) > 50  # not blank
+                # the rest needs the controller's parameters and a session file, not
+                # the robot: without the emulator's tick the browser gets the CPU back
+                stop(sim)
                 # tuning: change k_c in the page, the controller's parameter changes
                 page.get_by_text("Tuning", exact=True).click()
                 box = _input_after(page, "k_c [1/s]")
