@@ -24,6 +24,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--test-seeds", default="100..104", metavar="C..D", help="seeds for the report (default 100..104)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--short", action="store_true", help="3-step patterns: a quick, rough study")
+    p.add_argument(
+        "--scenarios",
+        metavar="A,B",
+        help="judge the gains on these runs only: walk, turn, slope, rough, push (default: all five)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     add_batch(p)
     p.set_defaults(func=_run)
@@ -34,11 +39,12 @@ def _run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from liptrack.lab.batch import BatchError, RayPool
-    from liptrack.lab.tune import parse_seeds, tune
+    from liptrack.lab.tune import parse_scenarios, parse_seeds, tune
 
     try:
         train = parse_seeds(args.train_seeds, "--train-seeds")
         test = parse_seeds(args.test_seeds, "--test-seeds")
+        only = parse_scenarios(args.scenarios)
         if args.trials < 1:
             raise ValueError("--trials must be >= 1")
         both = sorted(set(train) & set(test))
@@ -70,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
                     args.short,
                     lambda _n, f: prog.update(task, completed=f),
                     lambda msg: console.print(f"[yellow]{msg}[/yellow]"),
+                    only=only,
                 )
     except BatchError as e:
         print(f"liptrack tune: {e}", file=sys.stderr)

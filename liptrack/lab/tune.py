@@ -105,8 +105,34 @@ def parse_seeds(text: str, what: str) -> list[int]:
     return list(range(a, b + 1))
 
 
-def scenarios(seed: int, short: bool) -> list[tuple[str, RunOptions]]:
-    """The runs one gain set is judged on, for one seed."""
+SCENARIO_KEYS = {
+    "walk": "walk",
+    "turn": "turn",
+    "slope": "pavement slope:3",
+    "rough": "pavement rough:0.01",
+    "push": "walk + push",
+}
+"""``--scenarios`` names: the runs each gain set is judged on (default: all)."""
+
+
+def parse_scenarios(text: str | None) -> list[str] | None:
+    """``walk,push`` -> their labels; None or "" -> all. ValueError names the unknown one."""
+    if not text:
+        return None
+    out = []
+    for k in (x.strip() for x in text.split(",")):
+        if k not in SCENARIO_KEYS:
+            raise ValueError(f"--scenarios: unknown {k!r}; choose from {', '.join(SCENARIO_KEYS)}")
+        out.append(SCENARIO_KEYS[k])
+    return out
+
+
+def scenarios(seed: int, short: bool, only: list[str] | None = None) -> list[tuple[str, RunOptions]]:
+    """The runs one gain set is judged on, for one seed (``only``: these labels)."""
+    return [(label, o) for label, o in _scenarios(seed, short) if only is None or label in only]
+
+
+def _scenarios(seed: int, short: bool) -> list[tuple[str, RunOptions]]:
     n = 3.0 if short else 6.0
     return [
         ("walk", RunOptions(scenario="walk", seed=seed, overrides={"steps": n})),
@@ -131,15 +157,37 @@ def loss_of(results: list[RunResult]) -> float:
 
 
 def evaluate(
-    pool: RayPool, gains: dict[str, Any], seeds: list[int], short: bool, on_error: Callable[[str], None]
+    pool: RayPool,
+    gains: dict[str, Any],
+    seeds: list[int],
+    short: bool,
+    on_error: Callable[[str], None],
+    only: list[str] | None = None,
 ) -> tuple[float, list[tuple[str, RunResult]]]:
-    jobs = [(label, o) for s in seeds for label, o in scenarios(s, short)]
-    runs = [RunOptions(**{**o.__dict__, "gains": dict(gains)}) for _, o in jobs]
+    return evaluate_many(pool, [gains], seeds, short, on_error, only)[0]
+
+
+def evaluate_many(
+    pool: RayPool,
+    gain_sets: list[dict[str, Any]],
+    seeds: list[int],
+    short: bool,
+    on_error: Callable[[str], None],
+    only: list[str] | None = None,
+) -> list[tuple[float, list[tuple[str, RunResult]]]]:
+    """Each gain set's loss and runs; all the runs in one batch, so the
+    workers stay busy across the sets."""
+    jobs = [(label, o) for s in seeds for label, o in scenarios(s, short, only)]
+    runs = [RunOptions(**{**o.__dict__, "gains": dict(g)}) for g in gain_sets for _, o in jobs]
     results = pool.run_many(runs)
-    for (label, o), r in zip(jobs, results):
-        if not r.ok:
-            on_error(f"run failed ({label}, seed {o.seed}, gains {json.dumps(gains)}): {r.error}")
-    return loss_of(results), [(label, r) for (label, _), r in zip(jobs, results)]
+    out = []
+    for i, g in enumerate(gain_sets):
+        rs = results[i * len(jobs) : (i + 1) * len(jobs)]
+        for (label, o), r in zip(jobs, rs):
+            if not r.ok:
+                on_error(f"run failed ({label}, seed {o.seed}, gains {json.dumps(g)}): {r.error}")
+        out.append((loss_of(rs), [(label, r) for (label, _), r in zip(jobs, rs)]))
+    return out
 
 
 def table(pairs: list[tuple[str, RunResult]]) -> list[dict[str, Any]]:
@@ -175,6 +223,7 @@ def tune(
     progress: Callable[[str, float], None] | None = None,
     log: Callable[[str], None] = print,
     sampler_seed: int = 0,
+    only: list[str] | None = None,
 ) -> dict[str, Any]:
     """Run the study; write ``best-gains.toml``, ``tune.json``, ``tune.md`` and
     the plots into ``out``. Returns the figures."""
@@ -197,7 +246,7 @@ def tune(
 
     def objective(t: optuna.Trial) -> float:
         x = {n: t.suggest_float(n, r.lo, r.hi, log=r.log) for n, r in SPACE.items()}
-        loss, pairs = evaluate(pool, gains_of(x), train_seeds, short, on_error)
+        loss, pairs = evaluate(pool, gains_of(x), train_seeds, short, on_error, only)
         t.set_user_attr("survived", sum(1 for _, r in pairs if r.ok and not r.fell))
         t.set_user_attr("runs", len(pairs))
         if progress:
@@ -223,14 +272,21 @@ def tune(
     study.optimize(objective, n_trials=trials)
     best = gains_of(study.best_params)
     # the test seeds, never seen by the objective: best against the defaults
-    best_loss, best_pairs = evaluate(pool, best, test_seeds, short, on_error)
-    def_loss, def_pairs = evaluate(pool, {}, test_seeds, short, on_error)
+    if study.best_trial.number == 0:
+        # the defaults won (trial 0 is them): the same runs, once
+        ((best_loss, best_pairs),) = evaluate_many(pool, [best], test_seeds, short, on_error, only)
+        def_loss, def_pairs = best_loss, best_pairs
+    else:
+        (best_loss, best_pairs), (def_loss, def_pairs) = evaluate_many(
+            pool, [best, {}], test_seeds, short, on_error, only
+        )
     overlay = out / "best-gains.toml"
     overlay.write_text(toml_overlay(best, study, train_seeds))
     figs: dict[str, Any] = {
         "trials": trials,
         "train_seeds": train_seeds,
         "test_seeds": test_seeds,
+        "scenarios": only or list(SCENARIO_KEYS.values()),
         "best_gains": best,
         "best_train_loss": float(study.best_value),
         "default_train_loss": float(study.trials[0].value) if study.trials[0].value is not None else None,

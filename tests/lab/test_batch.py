@@ -103,12 +103,16 @@ def test_tune_runs_a_study_and_its_overlay_changes_the_params(tmp_path):
             "liptrack",
             "tune",
             "--trials",
-            "2",  # trial 0 is the defaults; each trial is 5 runs (about 45 s on 2 cores)
+            "2",  # trial 0 is the defaults
             "--train-seeds",
             "0",
             "--test-seeds",
             "1",
             "--short",
+            # two of the five runs per gain set: the study, the report and the
+            # overlay are the same; about 100 s less on 2 cores
+            "--scenarios",
+            "walk,push",
             "--workers",
             "2",
             "--out",
@@ -122,6 +126,9 @@ def test_tune_runs_a_study_and_its_overlay_changes_the_params(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     figs = json.loads(r.stdout)
     assert figs["train_seeds"] == [0] and figs["test_seeds"] == [1] and len(figs["history"]) == 2
+    assert figs["scenarios"] == ["walk", "walk + push"]
+    for which in ("best", "default"):
+        assert [row["scenario"] for row in figs["test"][which]["table"]] == ["walk", "walk + push"]
     assert (out / "tune-history.png").exists() and (out / "tune.md").exists()
     # the overlay loads as a config and changes the controller's parameters
     from controller.params import check_config
@@ -150,6 +157,7 @@ def test_tune_runs_a_study_and_its_overlay_changes_the_params(tmp_path):
         (["--train-seeds", "a..b"], "expected A..B"),
         (["--test-seeds", "0", "--train-seeds", "0"], "must not be training seeds"),
         (["--trials", "0"], "--trials must be >= 1"),
+        (["--scenarios", "walk,jump"], "unknown 'jump'"),
         (["--ray-address", "127.0.0.1:1"], "cannot start or reach the Ray cluster"),
     ],
 )
