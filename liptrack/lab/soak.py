@@ -14,10 +14,23 @@ import msgspec
 import numpy as np
 
 from liptrack import wire
-from liptrack.config import NetworkConfig
+from liptrack.config import Config, NetworkConfig
 from liptrack.lab.run import _query, _query_json, _spawn, _wait_keys, free_port, spawn_meeting_sim, stop_procs
 from liptrack.memstats import rss_kb
 from liptrack.net import open_session
+
+
+class _Tick(msgspec.Struct):
+    tick: int
+
+
+def _io_raiser() -> Any:
+    """A function giving this process's Zenoh and callback threads the
+    services' I/O priority (where permitted; refused silently)."""
+    from liptrack.realtime import io_priority, io_threads
+
+    prio = io_priority(Config().controller.rt_priority)
+    return lambda: io_threads(prio)
 
 
 def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str, Any]:
@@ -36,16 +49,20 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
     # the emulator owns the meeting endpoint (spawn_meeting_sim); this
     # process's session only connects, so its callbacks stay off the path
     with open_session(net, listen=False) as s:
+        tick_of = msgspec.json.Decoder(_Tick)
 
         def on_sens(sample: Any) -> None:
             try:
-                t = msgspec.json.decode(sample.payload.to_bytes())["tick"]
+                t = tick_of.decode(sample.payload.to_bytes()).tick  # the tick only: cheap
             except Exception:
                 return
             with lock:
                 ticks.append(t)
 
         sub = s.declare_subscriber(keys.sensors, on_sens)
+        # this monitor is a subscriber like any other: kept up to speed, so it
+        # neither loses messages nor makes the emulator's publisher wait for it
+        raise_io = _io_raiser()
         try:
             plist: list[Any] = []
             procs["sim"] = spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys, plist)
@@ -55,6 +72,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
 
                 procs["recorder"] = spawn_recorder(robot, endpoint, f"/tmp/{robot}.mcap")
             _wait_keys(s, {keys.alive_sim, keys.alive_ctrl}, list(procs.values()), 60.0, keys)
+            raise_io()  # the callback thread exists once a sample has come
             # the first sample once the controller ticks: its tick thread locks
             # its memory (mlockall, where permitted) when it starts, a one-off
             # step in RSS that is not growth
@@ -72,6 +90,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
             while time.monotonic() < end:
                 now = time.monotonic()
                 if now >= next_sample:
+                    raise_io()
                     st = _query(s, keys.sim_control, wire.SimControlRequest(op="status"), wire.SimControlReply)
                     samples.append(
                         {
