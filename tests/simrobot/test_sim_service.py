@@ -135,22 +135,34 @@ def test_realtime_200hz_and_watchdog():
 
 def _answer_behind(s, net, sens, pub, hold, behind, seconds):
     """Answer each sensor tick k only once the sensors of k + ``behind`` are
-    in; the send times, for the client's own pauses."""
-    answered = sens.snapshot()[-1].tick
-    t_end = time.monotonic() + seconds
-    sent_at = []
-    while time.monotonic() < t_end:
-        latest = sens.snapshot()[-1]
-        for t in range(answered + 1, latest.tick - behind + 1):
-            pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=latest.reset_count)))
-            answered = t
-            sent_at.append(time.monotonic())
-        time.sleep(0.0005)
+    in, from the subscriber's callback (at once: no polling delay); the send
+    times, for the client's own pauses."""
+    import threading
+
+    lock = threading.Lock()
+    state = {"answered": sens.snapshot()[-1].tick}
+    sent_at: list[float] = []
+
+    def on_sensors(sample) -> None:
+        try:
+            m = wire.decode(sample.payload.to_bytes(), wire.Sensors)
+        except wire.WireError:
+            return
+        with lock:
+            for t in range(state["answered"] + 1, m.tick - behind + 1):
+                pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=m.reset_count)))
+                state["answered"] = t
+                sent_at.append(time.monotonic())
+
+    sub = s.declare_subscriber(net.keys.sensors, on_sensors)
+    time.sleep(seconds)
+    sub.undeclare()
     st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
     # the watchdog trips only where this client itself paused (a loaded
     # machine can stall a test process): never while commands keep coming
-    pauses = int(np.sum(np.diff(sent_at) > 0.05))
-    return st, pauses, answered
+    with lock:
+        pauses = int(np.sum(np.diff(sent_at) > 0.05))
+        return st, pauses, state["answered"]
 
 
 def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_dropped():
