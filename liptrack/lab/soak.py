@@ -33,6 +33,18 @@ def _io_raiser() -> Any:
     return lambda: io_threads(prio)
 
 
+def _states(procs: dict[str, Any]) -> str:
+    """Each service's state, with the end of its stderr if it has exited."""
+    out = []
+    for n, p in procs.items():
+        if p.poll() is None:
+            out.append(f"{n} running")
+        else:
+            err = p.stderr.read().decode(errors="replace")[-1500:] if p.stderr else ""
+            out.append(f"{n} exited with code {p.returncode}: {err}")
+    return "; ".join(out)
+
+
 def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str, Any]:
     robot = f"soak{os.getpid()}x{int(time.time()) % 100000}"  # unique: several soaks may run at once
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -146,6 +158,9 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
                     **{f"rss_{n}_kb": rss_kb(p.pid) for n, p in procs.items()},
                 }
             )
+        except RuntimeError as e:
+            # which service stopped answering, and why (a query without reply)
+            raise RuntimeError(f"{e}; {_states(procs)}") from e
         finally:
             sub.undeclare()
             stop_procs(list(procs.values()))
