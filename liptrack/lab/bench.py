@@ -231,7 +231,7 @@ def realtime_run(
             s.declare_subscriber(keys.command, stamp(cmd_t, wire.Command)),
         ]
         try:
-            spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys, procs)
+            procs.append(spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys))
             if with_recorder:
                 from liptrack.session.recorder_proc import spawn_recorder
 

@@ -137,7 +137,7 @@ def _spawn(args: list[str], quiet: bool) -> subprocess.Popen:
 
 
 def spawn_meeting_sim(
-    session: Any, args: list[str], quiet: bool, keys: wire.Keys, procs: list[subprocess.Popen], timeout: float = 60.0
+    session: Any, args: list[str], quiet: bool, keys: wire.Keys, timeout: float = 60.0
 ) -> subprocess.Popen:
     """Start the emulator first and wait until it is up: it owns the meeting
     endpoint, so the controller links to it directly, one hop each way (the
@@ -153,8 +153,11 @@ def spawn_meeting_sim(
     emulator as the meeting point (three pairs; the VM's own slowdowns varied
     more than that between other pairs)."""
     p = _spawn(args, quiet)
-    procs.append(p)
-    _wait_keys(session, {keys.alive_sim}, procs, timeout, keys)
+    try:
+        _wait_keys(session, {keys.alive_sim}, [p], timeout, keys)
+    except RuntimeError:
+        stop_procs([p])
+        raise
     return p
 
 

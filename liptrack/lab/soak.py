@@ -18,19 +18,11 @@ from liptrack.config import Config, NetworkConfig
 from liptrack.lab.run import _query, _query_json, _spawn, _wait_keys, free_port, spawn_meeting_sim, stop_procs
 from liptrack.memstats import rss_kb
 from liptrack.net import open_session
+from liptrack.realtime import io_priority, io_threads
 
 
 class _Tick(msgspec.Struct):
     tick: int
-
-
-def _io_raiser() -> Any:
-    """A function giving this process's Zenoh and callback threads the
-    services' I/O priority (where permitted; refused silently)."""
-    from liptrack.realtime import io_priority, io_threads
-
-    prio = io_priority(Config().controller.rt_priority)
-    return lambda: io_threads(prio)
 
 
 def _states(procs: dict[str, Any]) -> str:
@@ -74,17 +66,16 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
         sub = s.declare_subscriber(keys.sensors, on_sens)
         # this monitor is a subscriber like any other: kept up to speed, so it
         # neither loses messages nor makes the emulator's publisher wait for it
-        raise_io = _io_raiser()
+        io_prio = io_priority(Config().controller.rt_priority)
         try:
-            plist: list[Any] = []
-            procs["sim"] = spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys, plist)
+            procs["sim"] = spawn_meeting_sim(s, ["simrobot", *common, "--mode", "realtime"], True, keys)
             procs["controller"] = _spawn(["controller", *common, "--mode", "realtime"], True)
             if record:
                 from liptrack.session.recorder_proc import spawn_recorder
 
                 procs["recorder"] = spawn_recorder(robot, endpoint, f"/tmp/{robot}.mcap")
             _wait_keys(s, {keys.alive_sim, keys.alive_ctrl}, list(procs.values()), 60.0, keys)
-            raise_io()  # the callback thread exists once a sample has come
+            io_threads(io_prio)  # the callback thread exists once a sample has come
             # the first sample once the controller ticks: its tick thread locks
             # its memory (mlockall, where permitted) when it starts, a one-off
             # step in RSS that is not growth
@@ -102,7 +93,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
             while time.monotonic() < end:
                 now = time.monotonic()
                 if now >= next_sample:
-                    raise_io()
+                    io_threads(io_prio)
                     st = _query(s, keys.sim_control, wire.SimControlRequest(op="status"), wire.SimControlReply)
                     samples.append(
                         {

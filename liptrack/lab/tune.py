@@ -272,14 +272,10 @@ def tune(
     study.optimize(objective, n_trials=trials)
     best = gains_of(study.best_params)
     # the test seeds, never seen by the objective: best against the defaults
-    if study.best_trial.number == 0:
-        # the defaults won (trial 0 is them): the same runs, once
-        ((best_loss, best_pairs),) = evaluate_many(pool, [best], test_seeds, short, on_error, only)
-        def_loss, def_pairs = best_loss, best_pairs
-    else:
-        (best_loss, best_pairs), (def_loss, def_pairs) = evaluate_many(
-            pool, [best, {}], test_seeds, short, on_error, only
-        )
+    # one batch; when the defaults won (trial 0 is them), the same runs once
+    sets = [best] if study.best_trial.number == 0 else [best, {}]
+    res = evaluate_many(pool, sets, test_seeds, short, on_error, only)
+    (best_loss, best_pairs), (def_loss, def_pairs) = res[0], res[-1]
     overlay = out / "best-gains.toml"
     overlay.write_text(toml_overlay(best, study, train_seeds))
     figs: dict[str, Any] = {

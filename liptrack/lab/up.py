@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from liptrack import wire
 from liptrack.config import Config
-from liptrack.lab.run import _wait_keys, default_record_path, stop_procs
+from liptrack.lab.run import _wait_keys, default_record_path, spawn_meeting_sim, stop_procs
 from liptrack.net import open_session
 
 
@@ -65,17 +65,15 @@ def main(cfg: Config, opts: UpOptions, stop: threading.Event) -> int:
         common += ["--config", opts.config]
     procs: dict[str, subprocess.Popen] = {}
     # the emulator owns the meeting endpoint: the controller links to it
-    # directly (liptrack.lab.run.spawn_meeting_sim); this process only connects
+    # directly; this process only connects
     with open_session(net, listen=False) as session:
         sim = ["sim", *common, "--mode", "realtime", "-q"]
         if opts.terrain:
             sim += ["--terrain", opts.terrain]
-        procs["sim"] = _spawn(sim)
         try:
-            _wait_keys(session, {keys.alive_sim}, [procs["sim"]], 60.0, keys)
+            procs["sim"] = spawn_meeting_sim(session, ["liptrack.cli", *sim], False, keys)
         except RuntimeError as e:
             print(f"liptrack up: the emulator did not start: {e}", file=sys.stderr)
-            stop_procs(list(procs.values()))
             return 1
         if not opts.no_record:
             out = opts.record or str(default_record_path(cfg.recorder.folder))
