@@ -45,8 +45,17 @@ from controller.estimation.attitude_kf import (
 )
 from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
 from controller.estimation.ground_frame import GroundFrame, ground_frame, relative
+from controller.estimation.ground_slope import (
+    GroundSlopeState,
+    expected_gradient,
+    flat_contact,
+    ground_slope_step,
+    on_edge,
+    rotate_gradient,
+    tilt_of_gradient,
+)
 from controller.estimation.landing import LandingState, landing_step
-from controller.estimation.zmp_measure import FootSensorGeometry, sole_wrench, zmp_of_wrenches
+from controller.estimation.zmp_measure import FootSensorGeometry, foot_cop, sole_wrench, zmp_of_wrenches
 from controller.motion.kinematics import Frames, Kinematics
 from controller.posture_force.chest_posture import ChestParams, ChestState, chest_posture_step, modified_chest_rotation
 from controller.posture_force.foot_torque import (
@@ -84,6 +93,7 @@ class StabilizerState:
     z_ctrl: float = 0.0
     q_ik: np.ndarray | None = None
     landing: LandingState = field(default_factory=LandingState)
+    slope: GroundSlopeState = field(default_factory=GroundSlopeState)
     last_zmp: np.ndarray | None = None
     rest_acc_base: np.ndarray | None = None  # (2,) low-pass of the LIPM's CoM acceleration, m/s^2
     tick: int = 0
@@ -146,6 +156,7 @@ class Stabilizer:
             t_l=(gains.foot_t_l_roll, gains.foot_t_l_pitch),
             t_standing=gains.foot_t_standing,
             t_contact=gains.foot_t_contact or None,
+            d_edge=gains.foot_d_edge or None,
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
         self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
@@ -369,7 +380,28 @@ class Stabilizer:
             on_l = poly_l is not None or f_l[2] > touch
             standing = (at_rest and on_r, at_rest and on_l)
             contact = (on_r, on_l)  # foot_t_contact while walking
-            st.feet = foot_torque_step(st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt, standing, contact)
+            # which feet lie flat on the ground (loaded, CoP well inside the sole)
+            w = kin.mass * 9.81
+            flat_r = flat_contact(float(f_r[2]), foot_cop(f_r, t_r), w, SOLE_X, SOLE_Y)
+            flat_l = flat_contact(float(f_l[2]), foot_cop(f_l, t_l), w, SOLE_X, SOLE_Y)
+            edge = (  # foot_d_edge: a walking foot on an edge of its sole
+                not at_rest and on_edge(float(f_r[2]), foot_cop(f_r, t_r), touch, SOLE_X, SOLE_Y),
+                not at_rest and on_edge(float(f_l[2]), foot_cop(f_l, t_l), touch, SOLE_X, SOLE_Y),
+            )
+            st.feet = foot_torque_step(
+                st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt, standing, contact, edge
+            )
+            # the ground's inclination under each foot (liptrack's addition,
+            # controller/estimation/ground_slope.py): each foot's reference is
+            # laid parallel to it before eq. (15)
+            n_r = fm.rot_r[:, 2] if flat_r else None
+            n_l = fm.rot_l[:, 2] if flat_l else None
+            ground_slope_step(st.slope, support, n_r, n_l, self.landing_params.slope_t, self.dt)
+            dyaw = G_d.yaw - G_m.yaw  # measured world -> pattern world
+            grad_r = rotate_gradient(st.slope.r, dyaw)
+            grad_l = rotate_gradient(st.slope.l, dyaw)
+            base_r = tilt_of_gradient(grad_r) @ fr.rot_r
+            base_l = tilt_of_gradient(grad_l) @ fr.rot_l
             st.z_ctrl = force_difference_step(
                 st.z_ctrl,
                 dist.f_r[2],
@@ -383,15 +415,22 @@ class Stabilizer:
             roll_c, pitch_c, _ = rpy_of(fm.rot_c)
             roll_cd, pitch_cd, _ = rpy_of(fr.rot_c)
             st.chest = chest_posture_step(st.chest, roll_cd, pitch_cd, roll_c, pitch_c, self.chest_params, self.dt)
-            out.rot_r = modified_foot_rotation(fr.rot_r, *st.feet.r)  # eq. (15)
-            out.rot_l = modified_foot_rotation(fr.rot_l, *st.feet.l)
+            out.rot_r = modified_foot_rotation(base_r, *st.feet.r)  # eq. (15)
+            out.rot_l = modified_foot_rotation(base_l, *st.feet.l)
             # In single support the body turns about the support foot by the
             # opposite of that foot's modification; carry the swing foot along so
             # it lands where the pattern puts it relative to the support foot.
+            # the swing foot's landing ground: the support foot's, plus the rise
+            # its inclination predicts there (expected_gradient)
+            rise = 0.0 if self.landing_params.slope_t > 0.0 else None
             if support == "left":
-                _follow(out, "r", fr.p_l, fr.rot_l, out.rot_l)
+                _follow(out, "r", fr.p_l, base_l, out.rot_l)
+                if rise is not None and ref.next_foot is not None:
+                    rise = float(expected_gradient(grad_l) @ (ref.next_foot[0][:2] - fr.p_l[:2]))
             elif support == "right":
-                _follow(out, "l", fr.p_r, fr.rot_r, out.rot_r)
+                _follow(out, "l", fr.p_r, base_r, out.rot_r)
+                if rise is not None and ref.next_foot is not None:
+                    rise = float(expected_gradient(grad_r) @ (ref.next_foot[0][:2] - fr.p_r[:2]))
             if g.force_method == "ankle_height":  # eqs. (19)-(20), Fig. 7a
                 phi = 0.0
                 zr, zl = ankle_heights(out.p_r[2], out.p_l[2], st.z_ctrl)
@@ -417,6 +456,7 @@ class Stabilizer:
                 float(pl_g[2]),
                 self.landing_params,
                 self.dt,
+                rise=rise,
             )
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
             out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])
@@ -472,6 +512,9 @@ class Stabilizer:
             landing=None if land is None else (land.dz_r, land.dz_l, land.dz_body),
             foot_r=st.feet.r,
             foot_l=st.feet.l,
+            foot_mod_r=None if dist is None else rpy_of(fr.rot_r.T @ out.rot_r)[:2],
+            foot_mod_l=None if dist is None else rpy_of(fr.rot_l.T @ out.rot_l)[:2],
+            ground_slope=None if dist is None else (tuple(grad_r), tuple(grad_l)),
             z_ctrl=st.z_ctrl,
             pelvis_roll=phi,
             chest=(st.chest.droll, st.chest.dpitch),

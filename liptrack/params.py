@@ -55,6 +55,10 @@ class Gains:
     control (the realised ZMP falls short of p^d*: half of it at 0.5 s, Fig. 9);
     walking, the feet's T above is kept, as a long one lets the damping outputs
     drift over the steps (with 5 s, 5 of 30 seeded 10-step walks fell)."""
+    foot_d_edge: float = 0.0
+    """Damping D of eq. (14) for a foot on the ground, while walking, that does
+    not lie flat on it (its centre of pressure near an edge), N m s/rad; 0: the
+    feet's own D (liptrack's option, docs/equations.md)."""
     foot_t_contact: float = 0.0
     """Time constant T of eq. (14) for a foot on the ground while walking, s;
     0: the feet's own T above (liptrack's option). The paper's T "retrieves the
@@ -120,6 +124,10 @@ class LandingParams:
     """Vertical force an early-landed foot is regulated to until double support, N."""
     damping: float = 3000.0
     """Damping D of that force law, N / (m/s)."""
+    slope_t: float = 0.3
+    """Time constant of the ground-inclination estimate under each foot, s
+    (0: the ground is taken as level, as the paper's pattern assumes; see
+    controller/estimation/ground_slope.py and docs/equations.md)."""
 
 
 @dataclass(frozen=True)
@@ -152,6 +160,13 @@ SPECS: dict[str, Spec] = {
     "foot_t_standing": Spec(
         "float", 0.05, 1000.0, "s", "time constant T of a foot on the ground while the pattern stands still (eq. 14)"
     ),
+    "foot_d_edge": Spec(
+        "float",
+        0.0,
+        1e5,
+        "N m s/rad",
+        "foot damping D while a walking foot is on an edge (eq. 14; 0: the feet's own D)",
+    ),
     "foot_t_contact": Spec(
         "float", 0.0, 1000.0, "s", "time constant T of a foot on the ground while walking (eq. 14; 0: the feet's own T)"
     ),
@@ -178,6 +193,9 @@ SPECS: dict[str, Spec] = {
     "tilt_rad": Spec("float", 0.05, 1.5, "rad", "fallen above this pelvis tilt", "thresholds"),
     "capture_point_m": Spec("float", 0.0, 1.0, "m", "fallen when the capture point is this far outside", "thresholds"),
     "landing": Spec("bool", doc="landing and ground-height adaptation", group="landing", field="enabled"),
+    "slope_t": Spec(
+        "float", 0.0, 10.0, "s", "ground-inclination estimate's time constant (0: level ground)", group="landing"
+    ),
 }
 
 

@@ -7,6 +7,8 @@ hard or misses it. This module keeps, per foot, the height of the ground
 under it relative to the pattern's flat ground, from the ankle force sensors
 and forward kinematics only:
 
+* a swing foot aims, over the first half of its swing, at the support foot's
+  ground plus the rise expected from the ground's slope (``rise``);
 * a swing foot that touches down early (vertical force above ``touch_n`` in
   the second half of its swing) stops pressing: until double support its
   height follows the damping law of eq. (14) on its vertical force, with a
@@ -44,6 +46,8 @@ class FootLanding:
     """Height added to a foot that landed early, m (eq. 14 on its force)."""
     td_delta: float | None = None
     """Its height above the other sole by kinematics at touchdown, m (None once used)."""
+    lift_off: float | None = None
+    """Its height offset when its swing began, m (None on the ground)."""
 
 
 @dataclass
@@ -75,13 +79,19 @@ def landing_step(
     z_fk_l: float,
     params: LandingParams,
     dt: float,
+    rise: float | None = None,
 ) -> LandingOut:
     """One tick.
 
     ``support``: the pattern's phase (``double``, ``right``, ``left``);
     ``swing_progress``: 0..1 through the current swing (None in double
     support); ``fz_*``: measured vertical sole forces, N; ``z_fk_*``: sole
-    heights by kinematics in a common frame (only their difference is used).
+    heights by kinematics in a common frame (only their difference is used);
+    ``rise``: the expected height of the swing foot's landing ground above the
+    support foot's, m (see :mod:`controller.estimation.ground_slope`): the
+    swing foot's height offset moves from where it lifted off to that ground
+    over the first 45 % of the swing. None: it aims at the support foot's
+    ground from lift-off (the ground taken as level).
     """
     if not params.enabled:
         return LandingOut(0.0, 0.0, 0.0)
@@ -101,14 +111,21 @@ def landing_step(
             f_sup.ground = f_sw.ground + 0.5 * (f_sup.td_delta + d2)
             f_sup.td_delta = None
         f_sup.touched = True
+        f_sup.lift_off = None
         f_sup.lift += relax * (0.0 - f_sup.lift)
         target_anchor = f_sup.ground
         if swing_progress is not None and swing_progress < 0.5:
-            # lift-off and rise: aim at the support foot's ground
+            # lift-off and rise: aim at the support foot's ground (plus the rise expected)
+            if f_sw.lift_off is None:
+                f_sw.lift_off = f_sw.ground + f_sw.lift
             f_sw.touched = False
             f_sw.td_delta = None
             f_sw.lift = 0.0
-            f_sw.ground = f_sup.ground
+            if rise is None:
+                f_sw.ground = f_sup.ground
+            else:
+                s = _smoothstep(swing_progress / 0.45)  # there before the half-way tick
+                f_sw.ground = f_sw.lift_off + s * (f_sup.ground + _clip(rise, params.max_offset_m) - f_sw.lift_off)
         elif not f_sw.touched and fz[sw] > params.touch_n:
             # early touchdown: measure the ground there
             f_sw.touched = True
@@ -124,6 +141,7 @@ def landing_step(
         for side, f in feet.items():
             other_side = "left" if side == "right" else "right"
             other = feet[other_side]
+            f.lift_off = None
             f.lift += relax * (0.0 - f.lift)
             if f.touched:
                 continue
@@ -138,6 +156,11 @@ def landing_step(
     st.prev_support = support
     st.anchor += relax * (target_anchor - st.anchor)
     return LandingOut(st.r.ground + st.r.lift, st.l.ground + st.l.lift, st.anchor)
+
+
+def _smoothstep(x: float) -> float:
+    x = min(1.0, max(0.0, x))
+    return x * x * (3.0 - 2.0 * x)
 
 
 def _clip(x: float, lim: float) -> float:

@@ -43,6 +43,12 @@ class FootTorqueParams:
     """T for a foot on the ground while walking, s (None: the feet's own T).
     The paper's T "retrieves the neutral point when the foot is in the air";
     a long one here lets a support foot fit a sloped ground."""
+    d_edge: float | None = None
+    """D for a foot on the ground that does not lie flat on it (its centre of
+    pressure at an edge: landing heel- or toe-first on a slope, or rolling over
+    a ridge), N m s/rad (None: the feet's own D). Such a foot turns about its
+    edge against little stiffness, so a small D fits it to the ground quickly
+    without the loop instability a small D risks on a flat, stiff contact."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,7 @@ def foot_torque_step(
     dt: float,
     standing: tuple[bool, bool] = (False, False),
     contact: tuple[bool, bool] = (False, False),
+    edge: tuple[bool, bool] = (False, False),
 ) -> FootTorqueState:
     """Eqs. (16)-(17) for both feet over ``dt`` s.
 
@@ -70,6 +77,8 @@ def foot_torque_step(
     still; such a foot uses ``params.t_standing`` as its T when that is set.
     ``contact``: (right, left) on the ground while walking; such a foot uses
     ``params.t_contact`` when that is set. Otherwise a foot uses its own T.
+    ``edge``: (right, left) on the ground but standing on an edge of its sole;
+    such a foot uses ``params.d_edge`` as its D (both axes) when that is set.
 
     ``tau_*``: reaction torques (x, y[, z]) in each foot's frame, N m. For a
     foot in the air pass the reference equal to the measurement (zero error)
@@ -86,9 +95,16 @@ def foot_torque_step(
             return (tc, tc)
         return own
 
+    de = params.d_edge
+
+    def d_of(own: tuple[float, float], i: int) -> tuple[float, float]:
+        if not de:
+            return own
+        return (de, de) if edge[i] else own
+
     for st, tr, tm, D, T in (
-        (state.r, tau_ref_r, tau_meas_r, params.d_r, t_of(params.t_r, 0)),
-        (state.l, tau_ref_l, tau_meas_l, params.d_l, t_of(params.t_l, 1)),
+        (state.r, tau_ref_r, tau_meas_r, d_of(params.d_r, 0), t_of(params.t_r, 0)),
+        (state.l, tau_ref_l, tau_meas_l, d_of(params.d_l, 1), t_of(params.t_l, 1)),
     ):
         # floor-torque convention of the paper: negate the reaction torques
         a = [damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)]

@@ -168,3 +168,32 @@ def test_foot_on_the_ground_while_walking_uses_the_contact_time_constant():
         for _ in range(200):  # standing still wins over contact
             st = foot_torque_step(st, z, z, z, z, p, 0.005, standing=(True, False), contact=(True, False))
         np.testing.assert_allclose(st.r[0], 0.1 * np.exp(-1 / 5.0), rtol=1e-9)
+
+
+def test_a_foot_on_an_edge_uses_the_edge_damping():
+    """foot_d_edge: a foot standing on an edge of its sole turns D / d_edge times
+    as fast for the same torque error (eq. 14), both axes; a flat foot keeps
+    its own D; with d_edge unset the edge flag changes nothing."""
+    from controller.estimation.ground_slope import on_edge
+    from controller.posture_force.foot_torque import FootTorqueParams, FootTorqueState, foot_torque_step
+
+    err = np.array([-3.0, 2.0, 0.0])  # reaction-torque target minus measurement, N m
+    z = np.zeros(3)
+    steps = {}
+    for d_edge in (60.0, None):
+        p = FootTorqueParams(d_r=(150.0, 150.0), t_r=(0.5, 0.5), d_l=(150.0, 150.0), t_l=(0.5, 0.5), d_edge=d_edge)
+        st = foot_torque_step(FootTorqueState(), err, z, err, z, p, 0.005, edge=(True, False))
+        steps[d_edge] = st
+    on, off = steps[60.0], steps[None]
+    np.testing.assert_allclose(np.array(on.r) / np.array(on.l), [150.0 / 60.0] * 2, rtol=1e-9)
+    np.testing.assert_allclose(off.r, off.l, rtol=1e-12)
+    np.testing.assert_allclose(on.l, off.l, rtol=1e-12)
+    # which feet stand on an edge: the CoP within 1 cm of the sole's boundary (or beyond)
+    sx, sy = (-0.09, 0.13), (-0.055, 0.055)
+    assert not on_edge(300.0, np.array([0.02, 0.0]), 40.0, sx, sy)
+    assert on_edge(300.0, np.array([0.125, 0.0]), 40.0, sx, sy)  # toe
+    assert on_edge(300.0, np.array([-0.085, 0.01]), 40.0, sx, sy)  # heel
+    assert on_edge(300.0, np.array([0.0, -0.05]), 40.0, sx, sy)  # outer side of a right foot
+    assert on_edge(300.0, np.array([0.2, 0.0]), 40.0, sx, sy)  # beyond: measurement noise
+    assert not on_edge(20.0, np.array([0.125, 0.0]), 40.0, sx, sy)  # not in contact
+    assert not on_edge(300.0, None, 40.0, sx, sy)

@@ -152,7 +152,10 @@ def test_pattern_generated_while_ticking_is_sound(kin, tmp_path, monkeypatch):
 def test_flat_pattern_on_slope_and_pavement(kin, terrain):
     """Section V-C: the flat-ground pavement pattern on a 3 degree slope and on
     1 cm pavement, without knowledge of the ground: no fall, and on the slope
-    the ankle pitch control shows the slope (Fig. 18b: toes up, about 3 deg)."""
+    the support foot's commanded pitch shows the slope (Fig. 18b: toes up,
+    about 3 deg). That is the whole modification of the foot's reference: the
+    ground-inclination estimate's tilt and eq. (15)'s damping output, which
+    carried all of it before the estimate (controller/estimation/ground_slope.py)."""
     from dataclasses import replace
 
     cfg = Config()
@@ -170,7 +173,7 @@ def test_flat_pattern_on_slope_and_pavement(kin, terrain):
         emu.step()
         L = core.stab.log
         if L["support"] in ("right", "left"):
-            pitch.append(L["foot_r" if L["support"] == "right" else "foot_l"][1])
+            pitch.append(L["foot_mod_r" if L["support"] == "right" else "foot_mod_l"][1])
         assert core.state != "fallen", core.reason
     tr = emu.truth()
     assert core.state == "standing" and tr.base_pos[0] > 1.5 and tr.base_pos[2] > 0.8

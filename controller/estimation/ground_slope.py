@@ -1,0 +1,149 @@
+"""Ground inclination under each foot (liptrack's addition to the paper).
+
+The paper's pattern is flat, and its foot torque control (eqs. 14-17) lets a
+support foot fit small slopes. On a lasting slope that costs: eq. (14)'s
+``-delta/T`` term pulls each foot back towards the pattern's flat sole, so a
+foot held at the slope's angle needs a torque error of ``D delta / T`` (on 5
+degrees with D = 150 N m s/rad and T = 0.5 s, 26 N m: the CoP sits 6 cm off its
+target), and every swing foot lands flat, on its toe uphill and its heel
+downhill. The body then leans by what the ankle does not take.
+
+This module keeps, per foot, the gradient of the ground under it, from the
+encoders and the IMU only: a foot that carries load with its centre of pressure
+well inside its sole is flat on the ground, so its sole normal (kinematics
+under the estimated pelvis attitude) is the ground's normal. A swing foot's
+estimate moves during the swing to the support foot's, less a dead band
+(:func:`expected_gradient`): on a lasting slope the next ground lies like the
+present one, while one paving tile's tilt says little about the next. The stabilizer tilts each foot's
+reference frame parallel to its estimate before eq. (15), so eq. (14)'s
+neutral point is the ground's inclination rather than the flat pattern's, and
+predicts the landing height from the support foot's gradient.
+
+Gradients are ``(dz/dx, dz/dy)`` of the ground plane in a world frame with a
+vertical z axis (m/m). All pure functions; state is passed in and returned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+MIN_LOAD_SHARE = 0.3
+"""A foot measures the ground only above this share of the body's weight."""
+COP_MARGIN_M = 0.025
+"""...and with its centre of pressure at least this far inside every sole edge, m."""
+EDGE_MARGIN_M = 0.01
+"""A foot whose centre of pressure is this close to an edge of its sole stands on that edge, m."""
+SWING_T_S = 0.1
+"""Time constant of a swing foot's estimate moving to the support foot's, s."""
+EXPECT_DEADBAND = 0.0
+"""What a swing foot expects is the support foot's gradient less this much
+(a soft threshold): a lasting slope carries on, while a paving tile's own
+tilt (up to about 2 degrees on +-1 cm tiles) says little about the next."""
+MAX_GRADIENT = math.tan(math.radians(10.0))
+"""Largest gradient kept (10 degrees)."""
+
+
+@dataclass
+class GroundSlopeState:
+    r: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    """Gradient of the ground under the right foot (measured world frame), m/m."""
+    l: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+def gradient_of_normal(normal: np.ndarray) -> np.ndarray:
+    """The gradient (dz/dx, dz/dy) of the plane with this normal (z component > 0)."""
+    nz = max(float(normal[2]), 1e-6)
+    return np.array([-float(normal[0]) / nz, -float(normal[1]) / nz])
+
+
+def tilt_of_gradient(grad: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3x3) that turns the vertical into the normal of
+    the plane with gradient ``grad``: applied on the left of a flat foot's
+    rotation, it lays the sole on that plane."""
+    n = np.array([-float(grad[0]), -float(grad[1]), 1.0])
+    n /= math.sqrt(float(n @ n))
+    ax, ay, c = -n[1], n[0], n[2]  # z x n = (-n_y, n_x, 0); |z x n| = sin, n_z = cos
+    k = 1.0 / (1.0 + c)
+    return np.array(
+        [
+            [1.0 - k * ay * ay, k * ax * ay, ay],
+            [k * ax * ay, 1.0 - k * ax * ax, -ax],
+            [-ay, ax, c],
+        ]
+    )
+
+
+def rotate_gradient(grad: np.ndarray, yaw: float) -> np.ndarray:
+    """A gradient expressed in a frame turned by ``yaw`` (rad) about the vertical."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * grad[0] - s * grad[1], s * grad[0] + c * grad[1]])
+
+
+def expected_gradient(grad: np.ndarray) -> np.ndarray:
+    """The gradient a swing foot expects to land on, from the support foot's
+    ``grad``: shrunk towards level by :data:`EXPECT_DEADBAND`."""
+    norm = math.hypot(float(grad[0]), float(grad[1]))
+    if norm <= EXPECT_DEADBAND:
+        return np.zeros(2)
+    return grad * ((norm - EXPECT_DEADBAND) / norm)
+
+
+def flat_contact(fz: float, cop: np.ndarray | None, weight_n: float, sole_x: tuple, sole_y: tuple) -> bool:
+    """Whether a foot lies flat on the ground: it carries at least
+    :data:`MIN_LOAD_SHARE` of ``weight_n`` (N) with its centre of pressure
+    ``cop`` (m, sole frame) :data:`COP_MARGIN_M` inside each edge of the sole
+    rectangle ``sole_x`` x ``sole_y`` (m)."""
+    if cop is None or fz < MIN_LOAD_SHARE * weight_n:
+        return False
+    m = COP_MARGIN_M
+    return sole_x[0] + m < cop[0] < sole_x[1] - m and sole_y[0] + m < cop[1] < sole_y[1] - m
+
+
+def on_edge(fz: float, cop: np.ndarray | None, min_n: float, sole_x: tuple, sole_y: tuple) -> bool:
+    """Whether a foot in contact (``fz`` N above ``min_n``) stands on an edge of
+    its sole rather than flat: its centre of pressure ``cop`` (m, sole frame)
+    is within :data:`EDGE_MARGIN_M` of an edge of the sole rectangle ``sole_x``
+    x ``sole_y`` (m), or beyond it."""
+    if cop is None or fz < min_n:
+        return False
+    m = EDGE_MARGIN_M
+    return not (sole_x[0] + m < cop[0] < sole_x[1] - m and sole_y[0] + m < cop[1] < sole_y[1] - m)
+
+
+def ground_slope_step(
+    st: GroundSlopeState,
+    support: str,
+    normal_r: np.ndarray | None,
+    normal_l: np.ndarray | None,
+    t_s: float,
+    dt: float,
+) -> GroundSlopeState:
+    """One tick (updates ``st`` in place and returns it).
+
+    ``support``: the pattern's phase (``double``, ``right``, ``left``);
+    ``normal_*``: the sole normal of a foot lying flat on the ground
+    (:func:`flat_contact`), measured world frame, or None; ``t_s``: time
+    constant of the estimate, s (0 keeps the ground flat).
+    """
+    if t_s <= 0.0:
+        st.r[:] = 0.0
+        st.l[:] = 0.0
+        return st
+    k = min(1.0, dt / t_s)
+    for g, n in ((st.r, normal_r), (st.l, normal_l)):
+        if n is not None:
+            g += k * (gradient_of_normal(n) - g)
+    if support in ("right", "left"):
+        sw = st.l if support == "right" else st.r
+        sw_n = normal_l if support == "right" else normal_r
+        sup = st.r if support == "right" else st.l
+        if sw_n is None:  # in the air: expect the support foot's ground
+            sw += min(1.0, dt / SWING_T_S) * (expected_gradient(sup) - sw)
+    for g in (st.r, st.l):
+        norm = math.hypot(g[0], g[1])
+        if norm > MAX_GRADIENT:
+            g *= MAX_GRADIENT / norm
+    return st
