@@ -62,17 +62,46 @@ def test_pavement_pattern_beyond_the_papers_ground(terrain, seed):
     assert d["distance_m"] > 2.5, d
 
 
-def test_a_push_while_walking_is_survived():
+def _walk_truth(path) -> tuple[int, dict[int, object]]:
+    """(first walking tick, truth by tick) of a recorded run."""
+    from liptrack import wire
+    from liptrack.session.replay import open_messages
+
+    truth, start = {}, None
+    for topic, _enc, _lt, _pt, data in open_messages(path):
+        if topic.endswith("/sim/truth"):
+            m = wire.decode(data, wire.Truth)
+            truth[m.tick] = m
+        elif start is None and topic.endswith("/ctrl/telemetry"):
+            m = wire.decode(data, wire.Telemetry)
+            if m.state == "walking":
+                start = m.tick
+    assert start is not None and truth
+    return start, truth
+
+
+def test_a_push_while_walking_is_survived(tmp_path):
     """6 N s sideways in the middle of the second single support of a 4-step
     walk: the stabilizer survives it; the same push on the open-loop robot is
     not a fair comparison (it falls unpushed), so the test is that the pushed
-    walk completes and the push really happened."""
+    walk completes and the push really happened: the truth shows 60 N on the
+    pelvis for 0.1 s, and over that window the CoM's sideways velocity gains at
+    least half of the impulse over mass (6 N s / 43 kg = 0.14 m/s) on the
+    unpushed walk's at the same time."""
     at = 1.0 + 1.1 + 0.5 * 0.88
-    d = run("--scenario", "walk", "--steps", "4", "--push", f"{at}:0,60,0:0.1")
+    d = run("--scenario", "walk", "--steps", "4", "--push", f"{at}:0,60,0:0.1", "--record", str(tmp_path / "p.mcap"))
     assert d["ok"] and not d["fell"] and d["steps_completed"] == 4, d
-    calm = run("--scenario", "walk", "--steps", "4")
-    # the push shows in the truth: the CoM strays further from the pattern than unpushed
-    assert d["com_max_m"] > calm["com_max_m"] + 0.005, (d["com_max_m"], calm["com_max_m"])
+    calm = run("--scenario", "walk", "--steps", "4", "--record", str(tmp_path / "c.mcap"))
+    assert calm["ok"] and not calm["fell"], calm
+    s_p, tr_p = _walk_truth(tmp_path / "p.mcap")
+    s_c, tr_c = _walk_truth(tmp_path / "c.mcap")
+    pushed = sorted(k for k, m in tr_p.items() if m.push[1] != 0.0)
+    assert len(pushed) == 20 and all(tr_p[k].push[1] == 60.0 for k in pushed), pushed
+    assert abs((pushed[0] - s_p) * 0.005 - at) < 0.02
+    k0, k1 = pushed[0] - 1, pushed[-1]
+    dv_p = tr_p[k1].com_vel[1] - tr_p[k0].com_vel[1]
+    dv_c = tr_c[k1 - s_p + s_c].com_vel[1] - tr_c[k0 - s_p + s_c].com_vel[1]
+    assert dv_p - dv_c > 0.5 * 6.0 / 43.0, (dv_p, dv_c)
 
 
 def test_liptrack_up_walks_in_realtime(tmp_path):
