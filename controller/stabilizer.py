@@ -380,13 +380,15 @@ class Stabilizer:
             on_l = poly_l is not None or f_l[2] > touch
             standing = (at_rest and on_r, at_rest and on_l)
             contact = (on_r, on_l)  # foot_t_contact while walking
-            # which feet lie flat on the ground (loaded, CoP well inside the sole)
+            # which feet lie flat on the ground (loaded, CoP well inside the sole),
+            # and which stand on an edge of it (foot_d_edge, while walking)
             w = kin.mass * 9.81
-            flat_r = flat_contact(float(f_r[2]), foot_cop(f_r, t_r), w, SOLE_X, SOLE_Y)
-            flat_l = flat_contact(float(f_l[2]), foot_cop(f_l, t_l), w, SOLE_X, SOLE_Y)
-            edge = (  # foot_d_edge: a walking foot on an edge of its sole
-                not at_rest and on_edge(float(f_r[2]), foot_cop(f_r, t_r), touch, SOLE_X, SOLE_Y),
-                not at_rest and on_edge(float(f_l[2]), foot_cop(f_l, t_l), touch, SOLE_X, SOLE_Y),
+            cop_r, cop_l = foot_cop(f_r, t_r), foot_cop(f_l, t_l)
+            flat_r = flat_contact(float(f_r[2]), cop_r, w, SOLE_X, SOLE_Y)
+            flat_l = flat_contact(float(f_l[2]), cop_l, w, SOLE_X, SOLE_Y)
+            edge = (
+                not at_rest and on_edge(float(f_r[2]), cop_r, touch, SOLE_X, SOLE_Y),
+                not at_rest and on_edge(float(f_l[2]), cop_l, touch, SOLE_X, SOLE_Y),
             )
             st.feet = foot_torque_step(
                 st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt, standing, contact, edge
@@ -420,8 +422,8 @@ class Stabilizer:
             # In single support the body turns about the support foot by the
             # opposite of that foot's modification; carry the swing foot along so
             # it lands where the pattern puts it relative to the support foot.
-            # the swing foot's landing ground: the support foot's, plus the rise
-            # its inclination predicts there (expected_gradient)
+            # Its landing ground: the support foot's, plus the rise the support
+            # foot's inclination predicts at the footstep (None: level ground).
             rise = 0.0 if self.landing_params.slope_t > 0.0 else None
             if support == "left":
                 _follow(out, "r", fr.p_l, base_l, out.rot_l)
