@@ -17,13 +17,35 @@ pytestmark = pytest.mark.integration
 
 
 def run(*args: str, timeout: float = 400) -> dict:
-    r = subprocess.run(
-        [sys.executable, "-m", "liptrack", "run", *args, "--json"], capture_output=True, text=True, timeout=timeout
-    )
-    assert r.stdout.strip(), r.stderr[-2000:]
-    d = json.loads(r.stdout)
-    assert d["plant"] == "realistic" and d["physics_errors"] == 0
-    return d
+    return run_together([list(args)], timeout)[0]
+
+
+def run_together(arg_lists: list[list[str]], timeout: float = 400) -> list[dict]:
+    """`liptrack run ... --json` for each argument list, all at once (a lockstep
+    run keeps about one core busy: its emulator and controller take turns)."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "liptrack", "run", *args, "--json"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for args in arg_lists
+    ]
+    out = []
+    try:
+        for p in procs:
+            stdout, stderr = p.communicate(timeout=timeout)
+            assert stdout.strip(), stderr[-2000:]
+            d = json.loads(stdout)
+            assert d["plant"] == "realistic" and d["physics_errors"] == 0
+            out.append(d)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return out
 
 
 def test_ten_step_walk():
@@ -50,16 +72,19 @@ def test_pavement_pattern_on_a_slope():
     assert d["distance_m"] > 2.5
 
 
-@pytest.mark.parametrize("terrain,seed", [("slope:5", 3), ("rough:0.02:3", 3)])
-def test_pavement_pattern_beyond_the_papers_ground(terrain, seed):
+def test_pavement_pattern_beyond_the_papers_ground():
     """Issue 19: the flat pavement pattern walked up a 5 degree slope and over
-    +-2 cm paving tiles (tuning seeds). Up 5 degrees this needs the ground-
-    inclination estimate (`slope_t`, controller/estimation/ground_slope.py):
-    with `--set slope_t=0` this run falls at 10.5 s, after 7 steps (measured;
-    on seeds 0-4, 1 of 5 walked without the estimate and 3 of 5 with it)."""
-    d = run("--scenario", "pavement", "--terrain", terrain, "--seed", str(seed))
-    assert d["ok"] and not d["fell"] and d["steps_completed"] >= 15, d
-    assert d["distance_m"] > 2.5, d
+    +-2 cm paving tiles (tuning seed 3, both runs at once). Up 5 degrees this
+    needs the ground-inclination estimate (`slope_t`,
+    controller/estimation/ground_slope.py): with `--set slope_t=0` this run
+    falls at 10.5 s, after 7 steps (measured; on seeds 0-4, 1 of 5 walked
+    without the estimate and 3 of 5 with it)."""
+    grounds = ("slope:5", "rough:0.02:3")
+    results = run_together([["--scenario", "pavement", "--terrain", t, "--seed", "3"] for t in grounds])
+    for terrain, d in zip(grounds, results):
+        assert d["terrain"] == terrain, d
+        assert d["ok"] and not d["fell"] and d["steps_completed"] >= 15, d
+        assert d["distance_m"] > 2.5, d
 
 
 def _walk_truth(path) -> tuple[int, dict[int, object]]:
@@ -89,9 +114,14 @@ def test_a_push_while_walking_is_survived(tmp_path):
     least half of the impulse over mass (6 N s / 43 kg = 0.14 m/s) on the
     unpushed walk's at the same time."""
     at = 1.0 + 1.1 + 0.5 * 0.88
-    d = run("--scenario", "walk", "--steps", "4", "--push", f"{at}:0,60,0:0.1", "--record", str(tmp_path / "p.mcap"))
+    walk = ["--scenario", "walk", "--steps", "4"]
+    d, calm = run_together(
+        [
+            [*walk, "--push", f"{at}:0,60,0:0.1", "--record", str(tmp_path / "p.mcap")],
+            [*walk, "--record", str(tmp_path / "c.mcap")],
+        ]
+    )
     assert d["ok"] and not d["fell"] and d["steps_completed"] == 4, d
-    calm = run("--scenario", "walk", "--steps", "4", "--record", str(tmp_path / "c.mcap"))
     assert calm["ok"] and not calm["fell"], calm
     s_p, tr_p = _walk_truth(tmp_path / "p.mcap")
     s_c, tr_c = _walk_truth(tmp_path / "c.mcap")
