@@ -47,7 +47,6 @@ from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams
 from controller.estimation.ground_frame import GroundFrame, ground_frame, relative
 from controller.estimation.ground_slope import (
     GroundSlopeState,
-    expected_gradient,
     flat_contact,
     ground_slope_step,
     on_edge,
@@ -424,15 +423,16 @@ class Stabilizer:
             # it lands where the pattern puts it relative to the support foot.
             # Its landing ground: the support foot's, plus the rise the support
             # foot's inclination predicts at the footstep (None: level ground).
-            rise = 0.0 if self.landing_params.slope_t > 0.0 else None
             if support == "left":
                 _follow(out, "r", fr.p_l, base_l, out.rot_l)
-                if rise is not None and ref.next_foot is not None:
-                    rise = float(expected_gradient(grad_l) @ (ref.next_foot[0][:2] - fr.p_l[:2]))
             elif support == "right":
                 _follow(out, "l", fr.p_r, base_r, out.rot_r)
-                if rise is not None and ref.next_foot is not None:
-                    rise = float(expected_gradient(grad_r) @ (ref.next_foot[0][:2] - fr.p_r[:2]))
+            rise = None
+            if self.landing_params.slope_t > 0.0:
+                rise = 0.0
+                if support != "double" and ref.next_foot is not None:
+                    p_sup, grad_sup = (fr.p_l, grad_l) if support == "left" else (fr.p_r, grad_r)
+                    rise = float(grad_sup @ (ref.next_foot[0][:2] - p_sup[:2]))
             if g.force_method == "ankle_height":  # eqs. (19)-(20), Fig. 7a
                 phi = 0.0
                 zr, zl = ankle_heights(out.p_r[2], out.p_l[2], st.z_ctrl)
@@ -516,7 +516,6 @@ class Stabilizer:
             foot_l=st.feet.l,
             foot_mod_r=None if dist is None else rpy_of(fr.rot_r.T @ out.rot_r)[:2],
             foot_mod_l=None if dist is None else rpy_of(fr.rot_l.T @ out.rot_l)[:2],
-            ground_slope=None if dist is None else (tuple(grad_r), tuple(grad_l)),
             z_ctrl=st.z_ctrl,
             pelvis_roll=phi,
             chest=(st.chest.droll, st.chest.dpitch),

@@ -12,10 +12,10 @@ This module keeps, per foot, the gradient of the ground under it, from the
 encoders and the IMU only: a foot that carries load with its centre of pressure
 well inside its sole is flat on the ground, so its sole normal (kinematics
 under the estimated pelvis attitude) is the ground's normal. A swing foot's
-estimate moves during the swing to the support foot's, less a dead band
-(:func:`expected_gradient`): on a lasting slope the next ground lies like the
-present one, while one paving tile's tilt says little about the next. The stabilizer tilts each foot's
-reference frame parallel to its estimate before eq. (15), so eq. (14)'s
+estimate moves during the swing to the support foot's: on a lasting slope the
+next ground lies like the present one (a dead band or a mean over several
+steps, measured, kept tiles but lost slopes: docs/equations.md). The
+stabilizer tilts each foot's reference frame parallel to its estimate before eq. (15), so eq. (14)'s
 neutral point is the ground's inclination rather than the flat pattern's, and
 predicts the landing height from the support foot's gradient.
 
@@ -38,10 +38,6 @@ EDGE_MARGIN_M = 0.01
 """A foot whose centre of pressure is this close to an edge of its sole stands on that edge, m."""
 SWING_T_S = 0.1
 """Time constant of a swing foot's estimate moving to the support foot's, s."""
-EXPECT_DEADBAND = 0.0
-"""What a swing foot expects is the support foot's gradient less this much
-(a soft threshold): a lasting slope carries on, while a paving tile's own
-tilt (up to about 2 degrees on +-1 cm tiles) says little about the next."""
 MAX_GRADIENT = math.tan(math.radians(10.0))
 """Largest gradient kept (10 degrees)."""
 
@@ -80,15 +76,6 @@ def rotate_gradient(grad: np.ndarray, yaw: float) -> np.ndarray:
     """A gradient expressed in a frame turned by ``yaw`` (rad) about the vertical."""
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([c * grad[0] - s * grad[1], s * grad[0] + c * grad[1]])
-
-
-def expected_gradient(grad: np.ndarray) -> np.ndarray:
-    """The gradient a swing foot expects to land on, from the support foot's
-    ``grad``: shrunk towards level by :data:`EXPECT_DEADBAND`."""
-    norm = math.hypot(float(grad[0]), float(grad[1]))
-    if norm <= EXPECT_DEADBAND:
-        return np.zeros(2)
-    return grad * ((norm - EXPECT_DEADBAND) / norm)
 
 
 def flat_contact(fz: float, cop: np.ndarray | None, weight_n: float, sole_x: tuple, sole_y: tuple) -> bool:
@@ -141,7 +128,7 @@ def ground_slope_step(
         sw_n = normal_l if support == "right" else normal_r
         sup = st.r if support == "right" else st.l
         if sw_n is None:  # in the air: expect the support foot's ground
-            sw += min(1.0, dt / SWING_T_S) * (expected_gradient(sup) - sw)
+            sw += min(1.0, dt / SWING_T_S) * (sup - sw)
     for g in (st.r, st.l):
         norm = math.hypot(g[0], g[1])
         if norm > MAX_GRADIENT:

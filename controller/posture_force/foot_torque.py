@@ -98,9 +98,7 @@ def foot_torque_step(
     de = params.d_edge
 
     def d_of(own: tuple[float, float], i: int) -> tuple[float, float]:
-        if not de:
-            return own
-        return (de, de) if edge[i] else own
+        return (de, de) if de and edge[i] else own
 
     for st, tr, tm, D, T in (
         (state.r, tau_ref_r, tau_meas_r, d_of(params.d_r, 0), t_of(params.t_r, 0)),
