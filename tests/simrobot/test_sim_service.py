@@ -133,47 +133,75 @@ def test_realtime_200hz_and_watchdog():
         assert stop(sim, signal.SIGTERM) < 4.0  # measured 0.1-0.5 s
 
 
-def _answer_behind(s, net, sens, pub, hold, behind, seconds):
-    """Answer each sensor tick k only once the sensors of k + ``behind`` are
-    in, from the subscriber's callback (at once: no polling delay); the send
-    times, for the client's own pauses."""
+def _answer(s, net, sens, pub, hold, seconds, behind=0, after_s=0.0):
+    """Answer each sensor tick k ``after_s`` seconds after the sensors of
+    k + ``behind`` are in (a controller whose compute takes that long), from a
+    sender thread fed by the subscriber's callback; the status after
+    ``seconds`` and the last tick answered."""
+    import collections
     import threading
 
-    lock = threading.Lock()
+    arrived: collections.deque = collections.deque()
+    ready = threading.Event()
+    done = threading.Event()
     state = {"answered": sens.snapshot()[-1].tick}
-    sent_at: list[float] = []
 
     def on_sensors(sample) -> None:
         try:
             m = wire.decode(sample.payload.to_bytes(), wire.Sensors)
         except wire.WireError:
             return
-        with lock:
-            for t in range(state["answered"] + 1, m.tick - behind + 1):
-                pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=m.reset_count)))
-                state["answered"] = t
-                sent_at.append(time.monotonic())
+        arrived.append((time.perf_counter(), m.tick - behind, m.reset_count))
+        ready.set()
 
+    def sender() -> None:
+        while not done.is_set():
+            if not arrived:
+                ready.wait(0.01)
+                ready.clear()
+                continue
+            t_in, upto, reset = arrived.popleft()
+            while (wait := t_in + after_s - time.perf_counter()) > 0:
+                time.sleep(wait)
+            for t in range(state["answered"] + 1, upto + 1):
+                pub.put(wire.encode(wire.Command(tick=t, q_ref=hold, reset_count=reset)))
+                state["answered"] = t
+
+    th = threading.Thread(target=sender, daemon=True)
+    th.start()
     sub = s.declare_subscriber(net.keys.sensors, on_sensors)
     time.sleep(seconds)
     sub.undeclare()
+    done.set()
+    th.join()
     st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-    # the watchdog trips only where this client itself paused (a loaded
-    # machine can stall a test process): never while commands keep coming
-    with lock:
-        pauses = int(np.sum(np.diff(sent_at) > 0.05))
-        return st, pauses, state["answered"]
+    return st, state["answered"]
 
 
-def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_dropped():
+# This test checks which command each tick's physics runs with, not how well
+# the machine keeps a 5 ms tick (`liptrack bench` measures that): at a 50 ms
+# tick the scheduling jitter of a loaded 2-core VM (measured: sensor arrival
+# gaps of 0.1 to 16 ms at a 5 ms tick, with 33-60 % CPU steal) is small
+# against the windows. The physics runs 25 steps of 2 ms a tick (6 ms).
+SLOW_DT = 0.05
+SLOW_SUBSTEPS = 25
+
+
+@pytest.mark.parametrize("pipeline", [True, False])
+def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_dropped(tmp_path, pipeline):
     """Realistic plant (a command acts a tick after the sensors it answers):
-    an answer to tick k sent once the sensors of k+1 are in is on time (the
-    physics needs it only for tick k+1: the emulator gives it a whole tick).
-    One sent only once k+2 is in misses its cutoff: the servos follow it from
-    the next tick on, as a real servo keeps the newest reference; no watchdog,
-    nothing dropped; an older command than the one applied is dropped as stale."""
+    the emulator steps tick k+1's physics, the first the answer to tick k acts
+    on, at tick k+1's cutoff (its deadline plus a tick, minus the step's time).
+    Pipelined, so, the answer to tick k has until then: one sent 1.3 ticks
+    after the sensors is on time, where an unpipelined robot (cutoff a tick
+    earlier) counts it late and applies it a tick late. One sent 2.3 ticks
+    after misses even the pipelined cutoff: the servos follow it from the next
+    tick on, as a real servo keeps the newest reference; no watchdog, nothing
+    dropped; an older command than the one applied is dropped as stale."""
+    cfg = tmp_path / "sim.toml"
+    cfg.write_text(f"[sim]\npipeline = {str(pipeline).lower()}\ndt = {SLOW_DT}\nsubsteps = {SLOW_SUBSTEPS}\n")
     net = Net()
-    sim = spawn(["simrobot", *net.args, "--mode", "realtime", "--watchdog", "0.1"])
+    sim = spawn(["simrobot", *net.args, "--config", str(cfg), "--mode", "realtime", "--watchdog", "0.5"])
     with services(sim), client(net, listen=False) as s:
         wait_alive(s, net.keys.alive_sim)
         sens = Collector(s, net.keys.sensors, wire.Sensors)
@@ -183,28 +211,38 @@ def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_d
             time.sleep(0.001)
         hold = list(sens.snapshot()[0].q)
         hold[j] += 0.3  # visible in the encoders only if the commands are applied
-        # one tick behind: on time
-        st0, pauses, _ = _answer_behind(s, net, sens, pub, hold, 1, 2.0)
-        assert st0.state == "running" and st0.watchdog_trips <= pauses, (st0, pauses)
-        # a client stalled by a loaded machine misses some; the rest are on time
-        assert st0.commands_applied > 0.8 * st0.ticks_total - 100, st0
-        assert st0.late_commands < 0.2 * st0.ticks_total, st0
+        before = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+        st0, _ = _answer(s, net, sens, pub, hold, 3.0, after_s=1.3 * SLOW_DT)
+        n0 = st0.ticks_total - before.ticks_total
+        on_time = st0.commands_applied - before.commands_applied
+        late = st0.late_applied - before.late_applied
+        assert st0.state == "running" and st0.watchdog_trips == 0, st0
+        assert n0 > 50, st0  # 60 ticks in 3 s
+        # the first two ticks of the client's stream (the status query's and
+        # the first answer's) have no command yet; the catch-up answers sent
+        # with the first are late
+        if pipeline:
+            assert on_time >= n0 - 3 and late <= 3, (before, st0)
+        else:
+            assert late >= n0 - 3 and on_time <= 3, (before, st0)
+        assert st0.stale_commands == 0
         assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02  # the servos follow
-        # two ticks behind: every one late, applied a tick late
-        hold[j] -= 0.6
-        st, pauses, answered = _answer_behind(s, net, sens, pub, hold, 2, 2.0)
-        assert st.state == "running" and st.watchdog_trips <= pauses + st0.watchdog_trips, (st, pauses)
-        late = st.late_applied - st0.late_applied
-        assert late > 0.8 * (st.ticks_total - st0.ticks_total) - 10, (st0, st)
-        assert st.commands_applied - st0.commands_applied < 10, (st0, st)
-        assert st.stale_commands == 0
-        assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02
-        # an answer older than the one applied: dropped
-        latest = sens.snapshot()[-1]
-        pub.put(wire.encode(wire.Command(tick=answered - 5, q_ref=hold, reset_count=latest.reset_count)))
-        time.sleep(0.2)
-        st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-        assert st.stale_commands == 1
+        if pipeline:
+            # past even the pipelined cutoff: every one late, applied a tick late
+            hold[j] -= 0.6
+            st, answered = _answer(s, net, sens, pub, hold, 3.0, after_s=2.3 * SLOW_DT)
+            n = st.ticks_total - st0.ticks_total
+            assert st.state == "running" and st.watchdog_trips == 0, st
+            assert st.late_applied - st0.late_applied >= n - 4, (st0, st)
+            assert st.commands_applied - st0.commands_applied <= 2, (st0, st)
+            assert st.stale_commands == 0
+            assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02
+            # an answer older than the one applied: dropped
+            latest = sens.snapshot()[-1]
+            pub.put(wire.encode(wire.Command(tick=answered - 5, q_ref=hold, reset_count=latest.reset_count)))
+            time.sleep(0.2)
+            st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+            assert st.stale_commands == 1
         pub.undeclare()
         assert stop(sim, signal.SIGTERM) < 4.0
 
