@@ -29,6 +29,7 @@ import numpy as np
 
 from liptrack import wire
 from liptrack.config import Config
+from liptrack.hoststats import HostMeter
 
 LAYERS = ("t_estimation", "t_kinematics", "t_com_zmp", "t_posture_force", "t_ik", "t_total")
 
@@ -367,30 +368,45 @@ def run_bench(
             progress(name, frac)
 
     out: dict[str, Any] = {}
+
+    def measure(name: str, fn: Any, *args: Any) -> dict[str, Any]:
+        # each figure with the machine's CPU over it (a VM's host may take some)
+        with HostMeter() as h:
+            r = fn(*args)
+        r.update(h.figures())
+        out[name] = r
+        return r
+
     step("controller compute", 0.0)
-    out["controller_compute"] = controller_compute(2.0 if short else 12.0)
+    measure("controller_compute", controller_compute, 2.0 if short else 12.0)
     step("emulator", 0.2)
-    out["emulator"] = emulator_cost(300 if short else 2000)
+    mj = measure("emulator", emulator_cost, 300 if short else 2000)["mujoco_alone_ticks_per_s"]
     step("lockstep loop", 0.4)
-    out["lockstep"] = lockstep_loop(2 if short else 6)
-    mj = out["emulator"]["mujoco_alone_ticks_per_s"]
-    out["lockstep"]["ratio_to_mujoco_alone"] = out["lockstep"]["ticks_per_s"] / mj
+    r = measure("lockstep", lockstep_loop, 2 if short else 6)
+    r["ratio_to_mujoco_alone"] = r["ticks_per_s"] / mj
     step("lockstep loop + recorder", 0.5)
-    out["lockstep_with_recorder"] = lockstep_loop(2 if short else 6, record=True)
-    out["lockstep_with_recorder"]["ratio_to_mujoco_alone"] = out["lockstep_with_recorder"]["ticks_per_s"] / mj
+    r = measure("lockstep_with_recorder", lockstep_loop, 2 if short else 6, True)
+    r["ratio_to_mujoco_alone"] = r["ticks_per_s"] / mj
     step("realtime", 0.6)
-    out["realtime"] = realtime_run(2.0 if short else seconds)
+    measure("realtime", realtime_run, 2.0 if short else seconds)
     step("realtime + recorder + dashboard", 0.75)
-    out["realtime_with_recorder_dashboard"] = realtime_run(2.0 if short else seconds, True, True)
+    measure("realtime_with_recorder_dashboard", realtime_run, 2.0 if short else seconds, True, True)
     if browser:
         why = browser_available()
         if why:
             out["realtime_with_recorder_dashboard_browser"] = {"skipped": why}
         else:
             step("realtime + recorder + dashboard + browser", 0.85)
-            out["realtime_with_recorder_dashboard_browser"] = realtime_run(2.0 if short else seconds, True, True, True)
+            measure(
+                "realtime_with_recorder_dashboard_browser", realtime_run, 2.0 if short else seconds, True, True, True
+            )
     step("zenoh floor", 0.95)
-    out["zenoh_floor"] = zenoh_floor(300 if short else 2000)
+    measure("zenoh_floor", zenoh_floor, 300 if short else 2000)
     step("done", 1.0)
-    out["units"] = {"*_ms": "milliseconds", "*_per_s": "per second", "realtime_factor": "robot s / wall s"}
+    out["units"] = {
+        "*_ms": "milliseconds",
+        "*_per_s": "per second",
+        "realtime_factor": "robot s / wall s",
+        "host_*_frac": "fraction of all CPUs' time over that figure's run (steal: taken by a VM's host)",
+    }
     return out

@@ -15,6 +15,7 @@ import numpy as np
 
 from liptrack import wire
 from liptrack.config import Config, NetworkConfig
+from liptrack.hoststats import cpu_fractions, read_cpu_times
 from liptrack.lab.run import _query, _query_json, _spawn, _wait_keys, free_port, spawn_meeting_sim, stop_procs
 from liptrack.memstats import rss_kb
 from liptrack.net import open_session
@@ -86,6 +87,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
                     break
                 time.sleep(0.1)
             t0 = time.monotonic()
+            cpu0 = read_cpu_times()
             end = t0 + minutes * 60.0
             next_sample = t0
             k = 0
@@ -141,6 +143,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
                     progress((now - t0) / (minutes * 60.0))
                 time.sleep(0.2)
             st = _query(s, keys.sim_control, wire.SimControlRequest(op="status"), wire.SimControlReply)
+            cpu1 = read_cpu_times()
             samples.append(
                 {
                     "t": time.monotonic() - t0,
@@ -182,6 +185,8 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
         "sensor_messages_lost": lost,
         "sensor_messages_seen": len(tk),
         "falls": fell,
+        # the machine's CPU over the soak: a VM's host may take some (steal)
+        **cpu_fractions(cpu0, cpu1),
         "memory": mem,
         "controller_memory": _memory_trend(ctrl_mem),
         "samples": samples,

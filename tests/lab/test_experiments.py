@@ -116,6 +116,10 @@ def test_bench_short_is_well_formed():
             v = b[section][k]
             assert isinstance(v, int | float) and np.isfinite(v), (section, k, v)
     assert b["lockstep"]["ok"] is True and b["lockstep_with_recorder"]["ok"] is True
+    # each figure carries the machine's CPU over its run (Linux: /proc/stat)
+    for section in ("controller_compute", "emulator", "lockstep", "realtime", "zenoh_floor"):
+        f = [b[section][f"host_{k}_frac"] for k in ("busy", "idle", "steal")]
+        assert all(0.0 <= x <= 1.0 for x in f) and sum(f) == pytest.approx(1.0), (section, f)
     assert b["lockstep_with_recorder"]["recorder"] is True and b["lockstep"]["recorder"] is False
 
 
