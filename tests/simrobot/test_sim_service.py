@@ -133,11 +133,13 @@ def test_realtime_200hz_and_watchdog():
         assert stop(sim, signal.SIGTERM) < 4.0  # measured 0.1-0.5 s
 
 
-def _answer(s, net, sens, pub, hold, seconds, behind=0, after_s=0.0):
+def _answer(s, net, sens, pub, hold, settle, seconds, behind=0, after_s=0.0):
     """Answer each sensor tick k ``after_s`` seconds after the sensors of
     k + ``behind`` are in (a controller whose compute takes that long), from a
-    sender thread fed by the subscriber's callback; the status after
-    ``seconds`` and the last tick answered."""
+    sender thread fed by the subscriber's callback. Returns the emulator's
+    status ``settle`` seconds after the answers start and ``seconds`` after
+    that (a window of steady answers, without the stream's start and end),
+    and the last tick answered."""
     import collections
     import threading
 
@@ -170,21 +172,30 @@ def _answer(s, net, sens, pub, hold, seconds, behind=0, after_s=0.0):
     th = threading.Thread(target=sender, daemon=True)
     th.start()
     sub = s.declare_subscriber(net.keys.sensors, on_sensors)
+
+    def status() -> wire.SimStatus:
+        return wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+
+    time.sleep(settle)
+    st0 = status()
     time.sleep(seconds)
+    st1 = status()
     sub.undeclare()
     done.set()
     th.join()
-    st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-    return st, state["answered"]
+    return st0, st1, state["answered"]
 
 
 # This test checks which command each tick's physics runs with, not how well
 # the machine keeps a 5 ms tick (`liptrack bench` measures that): at a 50 ms
 # tick the scheduling jitter of a loaded 2-core VM (measured: sensor arrival
 # gaps of 0.1 to 16 ms at a 5 ms tick, with 33-60 % CPU steal) is small
-# against the windows. The physics runs 25 steps of 2 ms a tick (6 ms).
+# against the windows. The physics runs 20 steps of 2.5 ms a tick (8-15 ms
+# measured here), so tick k's cutoff falls about 30 ms after its sensors, and
+# a pipelined robot's cutoff for the answer to tick k about 80 ms after them:
+# an answer 55 ms after the sensors is 20-25 ms from each.
 SLOW_DT = 0.05
-SLOW_SUBSTEPS = 25
+SLOW_SUBSTEPS = 20
 
 
 @pytest.mark.parametrize("pipeline", [True, False])
@@ -192,7 +203,7 @@ def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_d
     """Realistic plant (a command acts a tick after the sensors it answers):
     the emulator steps tick k+1's physics, the first the answer to tick k acts
     on, at tick k+1's cutoff (its deadline plus a tick, minus the step's time).
-    Pipelined, so, the answer to tick k has until then: one sent 1.3 ticks
+    Pipelined, so, the answer to tick k has until then: one sent 1.1 ticks
     after the sensors is on time, where an unpipelined robot (cutoff a tick
     earlier) counts it late and applies it a tick late. One sent 2.3 ticks
     after misses even the pipelined cutoff: the servos follow it from the next
@@ -211,31 +222,29 @@ def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_d
             time.sleep(0.001)
         hold = list(sens.snapshot()[0].q)
         hold[j] += 0.3  # visible in the encoders only if the commands are applied
-        before = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-        st0, _ = _answer(s, net, sens, pub, hold, 3.0, after_s=1.3 * SLOW_DT)
-        n0 = st0.ticks_total - before.ticks_total
-        on_time = st0.commands_applied - before.commands_applied
-        late = st0.late_applied - before.late_applied
-        assert st0.state == "running" and st0.watchdog_trips == 0, st0
-        assert n0 > 50, st0  # 60 ticks in 3 s
-        # the first two ticks of the client's stream (the status query's and
-        # the first answer's) have no command yet; the catch-up answers sent
-        # with the first are late
+        # steady answers over 2.5 s (50 ticks), from 0.5 s after they start
+        a, b, _ = _answer(s, net, sens, pub, hold, 0.5, 2.5, after_s=1.1 * SLOW_DT)
+        n = b.ticks_total - a.ticks_total
+        on_time = b.commands_applied - a.commands_applied
+        late = b.late_applied - a.late_applied
+        assert b.state == "running" and b.watchdog_trips == 0, b
+        assert n >= 45, (a, b)
+        # a tick's jitter may still put one answer past its cutoff
         if pipeline:
-            assert on_time >= n0 - 3 and late <= 3, (before, st0)
+            assert on_time >= n - 1 and late <= 1, (a, b)
         else:
-            assert late >= n0 - 3 and on_time <= 3, (before, st0)
-        assert st0.stale_commands == 0
+            assert late >= n - 1 and on_time <= 1, (a, b)
+        assert b.stale_commands == 0
         assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02  # the servos follow
         if pipeline:
             # past even the pipelined cutoff: every one late, applied a tick late
             hold[j] -= 0.6
-            st, answered = _answer(s, net, sens, pub, hold, 3.0, after_s=2.3 * SLOW_DT)
-            n = st.ticks_total - st0.ticks_total
-            assert st.state == "running" and st.watchdog_trips == 0, st
-            assert st.late_applied - st0.late_applied >= n - 4, (st0, st)
-            assert st.commands_applied - st0.commands_applied <= 2, (st0, st)
-            assert st.stale_commands == 0
+            a, b, answered = _answer(s, net, sens, pub, hold, 0.5, 2.5, after_s=2.3 * SLOW_DT)
+            n = b.ticks_total - a.ticks_total
+            assert b.state == "running" and b.watchdog_trips == 0, b
+            assert b.late_applied - a.late_applied >= n - 1, (a, b)
+            assert b.commands_applied - a.commands_applied <= 1, (a, b)
+            assert b.stale_commands == 0
             assert abs(sens.snapshot()[-1].q[j] - hold[j]) < 0.02
             # an answer older than the one applied: dropped
             latest = sens.snapshot()[-1]
