@@ -421,12 +421,12 @@ class Stabilizer:
             # In single support the body turns about the support foot by the
             # opposite of that foot's modification; carry the swing foot along so
             # it lands where the pattern puts it relative to the support foot.
-            # Its landing ground: the support foot's, plus the rise the support
-            # foot's inclination predicts at the footstep (None: level ground).
             if support == "left":
                 _follow(out, "r", fr.p_l, base_l, out.rot_l)
             elif support == "right":
                 _follow(out, "l", fr.p_r, base_r, out.rot_r)
+            # Its landing ground: the support foot's, plus the rise the support
+            # foot's inclination predicts at the footstep (None: level ground).
             rise = None
             if self.landing_params.slope_t > 0.0:
                 rise = 0.0

@@ -44,8 +44,7 @@ def parse_proc_stat(text: str) -> CpuTimes | None:
     for line in text.splitlines():
         parts = line.split()
         if parts and parts[0] == "cpu":
-            v = [int(x) for x in parts[1:9]] + [0] * (8 - len(parts[1:9]))
-            user, nice, system, idle, iowait, irq, softirq, steal = v
+            user, nice, system, idle, iowait, irq, softirq, steal = ([int(x) for x in parts[1:9]] + [0] * 8)[:8]
             return CpuTimes(busy=user + nice + system + irq + softirq, idle=idle + iowait, steal=steal)
     return None
 

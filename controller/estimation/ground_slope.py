@@ -15,8 +15,8 @@ under the estimated pelvis attitude) is the ground's normal. A swing foot's
 estimate moves during the swing to the support foot's: on a lasting slope the
 next ground lies like the present one (a dead band or a mean over several
 steps, measured, kept tiles but lost slopes: docs/equations.md). The
-stabilizer tilts each foot's reference frame parallel to its estimate before eq. (15), so eq. (14)'s
-neutral point is the ground's inclination rather than the flat pattern's, and
+stabilizer tilts each foot's reference frame parallel to its estimate before
+eq. (15), so eq. (14)'s neutral point is the ground's inclination rather than the flat pattern's, and
 predicts the landing height from the support foot's gradient.
 
 Gradients are ``(dz/dx, dz/dy)`` of the ground plane in a world frame with a

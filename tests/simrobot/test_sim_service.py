@@ -133,9 +133,13 @@ def test_realtime_200hz_and_watchdog():
         assert stop(sim, signal.SIGTERM) < 4.0  # measured 0.1-0.5 s
 
 
-def _answer(s, net, sens, pub, hold, settle, seconds, behind=0, after_s=0.0):
-    """Answer each sensor tick k ``after_s`` seconds after the sensors of
-    k + ``behind`` are in (a controller whose compute takes that long), from a
+def _sim_status(s, net) -> wire.SimStatus:
+    return wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
+
+
+def _answer(s, net, sens, pub, hold, settle, seconds, after_s):
+    """Answer each sensor tick ``after_s`` seconds after its sensors are in
+    (a controller whose compute takes that long), from a
     sender thread fed by the subscriber's callback. Returns the emulator's
     status ``settle`` seconds after the answers start and ``seconds`` after
     that (a window of steady answers, without the stream's start and end),
@@ -153,7 +157,7 @@ def _answer(s, net, sens, pub, hold, settle, seconds, behind=0, after_s=0.0):
             m = wire.decode(sample.payload.to_bytes(), wire.Sensors)
         except wire.WireError:
             return
-        arrived.append((time.perf_counter(), m.tick - behind, m.reset_count))
+        arrived.append((time.perf_counter(), m.tick, m.reset_count))
         ready.set()
 
     def sender() -> None:
@@ -172,14 +176,10 @@ def _answer(s, net, sens, pub, hold, settle, seconds, behind=0, after_s=0.0):
     th = threading.Thread(target=sender, daemon=True)
     th.start()
     sub = s.declare_subscriber(net.keys.sensors, on_sensors)
-
-    def status() -> wire.SimStatus:
-        return wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-
     time.sleep(settle)
-    st0 = status()
+    st0 = _sim_status(s, net)
     time.sleep(seconds)
-    st1 = status()
+    st1 = _sim_status(s, net)
     sub.undeclare()
     done.set()
     th.join()
@@ -250,8 +250,7 @@ def test_realtime_commands_have_a_tick_more_and_late_ones_are_applied_late_not_d
             latest = sens.snapshot()[-1]
             pub.put(wire.encode(wire.Command(tick=answered - 5, q_ref=hold, reset_count=latest.reset_count)))
             time.sleep(0.2)
-            st = wire.decode(query(s, net.keys.sim_control, None), wire.SimControlReply).status
-            assert st.stale_commands == 1
+            assert _sim_status(s, net).stale_commands == 1
         pub.undeclare()
         assert stop(sim, signal.SIGTERM) < 4.0
 
