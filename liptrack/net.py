@@ -24,6 +24,9 @@ from liptrack.config import NetworkConfig
 
 log = logging.getLogger(__name__)
 
+LEASE_MS = 3000
+"""Zenoh's link lease, ms: a link that hears nothing for this long is closed."""
+
 _RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
 
 
@@ -56,8 +59,13 @@ def zenoh_config(net: NetworkConfig, *, listen: bool = True) -> zenoh.Config:
     put("connect/exit_on_failure", False)
     put("connect/timeout_ms", -1)
     put("connect/retry", _RETRY)
-    # a hung (not killed) peer is noticed after the lease; keep it short
-    put("transport/link/tx/lease", 1000)
+    # a link silent for the lease is closed, and what it carried meanwhile is
+    # lost: longer than a stall a loaded host gives a process (this VM's host
+    # froze the soak's monitor for over 1 s: 221 sensor messages lost with a
+    # 1 s lease; none across a 1.5 s stall with 3 s, tests/interface/
+    # test_net_stall.py). A killed peer is noticed at once (its socket closes),
+    # a hung one by the services' own timeouts (sensor_timeout_s, watchdog_s)
+    put("transport/link/tx/lease", LEASE_MS)
     put("transport/link/tx/keep_alive", 4)
     # deeper queues: a briefly busy subscriber (the recorder) drops nothing
     for prio in ("real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low"):

@@ -161,6 +161,7 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
     with lock:
         tk = sorted(set(ticks))
     lost = (tk[-1] - tk[0] + 1 - len(tk)) if tk else 0
+    gaps = _gaps(tk)
     first, last = samples[0], samples[-1]
     # from the first sample; and from the one after the first 5 minutes, which
     # leaves out the one-off growth of the start (pattern generation, buffers)
@@ -184,6 +185,9 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
         "late_fraction_second_half": float(np.mean(late_rate[half:])) if late_rate else None,
         "sensor_messages_lost": lost,
         "sensor_messages_seen": len(tk),
+        # the longest runs of missing ticks: [first missing tick, how many]
+        "sensor_gaps": gaps[:10],
+        "sensor_gap_count": len(gaps),
         "falls": fell,
         # the machine's CPU over the soak: a VM's host may take some (steal)
         **cpu_fractions(cpu0, cpu1),
@@ -192,6 +196,18 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
         "samples": samples,
         "actions": actions,
     }
+
+
+def _gaps(ticks: list[int]) -> list[list[int]]:
+    """Runs of missing ticks in a sorted list of distinct ticks, longest first:
+    ``[first missing tick, run length]``."""
+    if len(ticks) < 2:
+        return []
+    t = np.asarray(ticks)
+    d = np.diff(t)
+    at = np.nonzero(d > 1)[0]
+    runs = [[int(t[i] + 1), int(d[i] - 1)] for i in at]
+    return sorted(runs, key=lambda r: -r[1])
 
 
 def _memory_trend(rows: list[dict[str, float]]) -> dict[str, Any]:

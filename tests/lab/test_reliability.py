@@ -246,7 +246,7 @@ def test_soak_short():
     assert r.returncode == 0, r.stderr[-2000:]
     d = json.loads(r.stdout)
     assert d["ticks"] > 0.4 * 60 / 0.005 * 0.8  # it ran in real time
-    assert d["sensor_messages_lost"] < 0.01 * d["sensor_messages_seen"]
+    assert d["sensor_messages_lost"] < 0.01 * d["sensor_messages_seen"], d["sensor_gaps"]
     assert d["falls"] == 0
     # each process's memory from the first sample to the last: start-up growth
     # only in 24 s (measured +1 to +6 %); an hour's soak is in the README
