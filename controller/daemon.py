@@ -110,6 +110,8 @@ class Core:
         self.pattern_origin_next = np.zeros(3)
         self.last_cmd: np.ndarray | None = None
         self.last_tick = -1
+        self.step_tick = -1
+        """The tick of the last :meth:`step` (-1: none since the reset)."""
         self.reset_count = -1
         self.ticks = 0
 
@@ -239,6 +241,10 @@ class Core:
         ft_r = np.asarray(s.ft_r)
         ft_l = np.asarray(s.ft_l)
         self.ticks += 1
+        # robot ticks since the last step: more than one where realtime missed
+        # some sensors; the stabilizer's filters advance by all of them
+        ticks_since = tick - self.step_tick if 0 <= self.step_tick < tick else 1
+        self.step_tick = tick
         st = self.state
         n_cal = max(1, int(round(c.calibrate_s / self.dt)))
         n_ramp = max(1, int(round(c.ramp_s / self.dt)))
@@ -270,7 +276,7 @@ class Core:
                 r = min(1.0, (elapsed - n_cal + 1) / n_ramp)
                 r = r * r * (3 - 2 * r)
                 ref.joints = (1 - r) * self.q_hold + r * self.stand.joints[0]
-            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False)
+            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False, elapsed_ticks=ticks_since)
             if elapsed >= n_cal + n_ramp:
                 self.stand_ref = self.ref_of(self.stand, 0, standing=True)
                 self.world_from_pattern = np.zeros(3)
@@ -279,11 +285,11 @@ class Core:
         if st == "fallen":
             cmd = self.last_cmd if self.last_cmd is not None else q.copy()
             ref = self.stand_ref or self.ref_of(self.stand, 0, standing=True)
-            self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False)
+            self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False, elapsed_ticks=ticks_since)
             return self._out(cmd)
         if st == "standing":
             assert self.stand_ref is not None
-            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, self.stand_ref)
+            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, self.stand_ref, elapsed_ticks=ticks_since)
             self._check_fall(tick)
             settled = (tick - self.state_t0) * self.dt >= c.settle_s
             if self.state == "standing" and settled:
@@ -296,7 +302,7 @@ class Core:
         # missed (realtime) skips its sample instead of slowing the walk down
         self.k = min(max(tick - self.k0_tick, 0), p.n - 1)
         ref = self.ref_of(p, self.k)
-        cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref)
+        cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, elapsed_ticks=ticks_since)
         self._check_fall(tick)
         if self.state == "walking":
             end = self.k >= p.n - 1

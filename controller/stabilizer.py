@@ -78,6 +78,9 @@ from liptrack.params import Gains, LandingParams, Thresholds
 SOLE_X = (-0.09, 0.13)
 SOLE_Y = (-0.055, 0.055)
 SUPPORTS = ("double", "right", "left")
+MAX_ELAPSED_TICKS = 20
+"""The most ticks one cycle advances its filters by (0.1 s at 5 ms): beyond
+that the sensors are gone (the daemon's sensor_timeout_s) and the state is stale."""
 
 
 @dataclass
@@ -129,6 +132,9 @@ class Stabilizer:
     ) -> None:
         self.kin = kin
         self.dt = dt
+        self.h = dt
+        """Seconds since the previous cycle: ``dt`` times the ticks it spans."""
+        self.h_ticks = 1
         self.att_params = attitude or AttitudeParams()
         self.foot_sensor = foot_sensor or FootSensorGeometry()
         self.thresholds = thresholds or Thresholds()
@@ -223,7 +229,7 @@ class Stabilizer:
         b = st.rest_acc_base
         if b is None:
             b = st.rest_acc_base = np.array([ax, ay])
-        k = self.dt / p.rest_baseline_s
+        k = self.h / p.rest_baseline_s
         b[0] += k * (ax - b[0])
         b[1] += k * (ay - b[1])
         return math.hypot(ax - b[0], ay - b[1]) < p.rest_acc_max
@@ -240,7 +246,7 @@ class Stabilizer:
         if st.attitude is None:
             st.attitude = attitude_init(accel, self.att_params)
             return
-        att = attitude_predict(st.attitude, gyro, self.dt, self.att_params)
+        att = attitude_predict(st.attitude, gyro, self.h, self.att_params)
         hint = None
         if acc_ground is not None and self._g_meas is not None:
             hint = self._g_meas.vec_to_parent(np.array([acc_ground[0], acc_ground[1], 0.0]))
@@ -258,13 +264,20 @@ class Stabilizer:
         ft_l: np.ndarray,
         ref: Reference,
         feedback: bool = True,
+        elapsed_ticks: int = 1,
     ) -> np.ndarray:
         """One tick: returns the joint references (29,), rad. Fills :attr:`log`.
 
         ``feedback=False`` runs the estimation only and returns ``ref.joints``
         (ramps, the fallen state); so does ``gains.stabilizer = False``.
+        ``elapsed_ticks``: robot ticks since the previous cycle (more than 1
+        where the sensors of some were missed, realtime): every filter and
+        integrator advances by that much time (at most
+        :data:`MAX_ELAPSED_TICKS`), so a missed tick costs a sample, not time.
         """
         t0 = time.perf_counter()
+        self.h_ticks = min(max(int(elapsed_ticks), 1), MAX_ELAPSED_TICKS)
+        self.h = self.dt * self.h_ticks
         st = self.state
         g = self.gains
         fb = feedback and g.stabilizer
@@ -305,7 +318,7 @@ class Stabilizer:
         com_g = G_m.to_local(fm.com)
         if st.com is None:
             st.com = ComEstimator.init(com_g)
-        st.com = self.com_est.step(st.com, com_g[:2], zmp)
+        st.com = self.com_est.step(st.com, com_g[:2], zmp, self.h_ticks)
         st.last_zmp = zmp if zmp is not None else st.com[0].copy()
         c, cd = st.com[0], st.com[1]
         p_meas = st.last_zmp
@@ -390,14 +403,14 @@ class Stabilizer:
                 not at_rest and on_edge(float(f_l[2]), cop_l, touch, SOLE_X, SOLE_Y),
             )
             st.feet = foot_torque_step(
-                st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.dt, standing, contact, edge
+                st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.h, standing, contact, edge
             )
             # the ground's inclination under each foot (liptrack's addition,
             # controller/estimation/ground_slope.py): each foot's reference is
             # laid parallel to it before eq. (15)
             n_r = fm.rot_r[:, 2] if flat_r else None
             n_l = fm.rot_l[:, 2] if flat_l else None
-            ground_slope_step(st.slope, support, n_r, n_l, self.landing_params.slope_t, self.dt)
+            ground_slope_step(st.slope, support, n_r, n_l, self.landing_params.slope_t, self.h)
             dyaw = G_d.yaw - G_m.yaw  # measured world -> pattern world
             grad_r = rotate_gradient(st.slope.r, dyaw)
             grad_l = rotate_gradient(st.slope.l, dyaw)
@@ -410,12 +423,12 @@ class Stabilizer:
                 fr_g[2],
                 fl_g[2],
                 self.force_params,
-                self.dt,
+                self.h,
                 double_support=support == "double",
             )
             roll_c, pitch_c, _ = rpy_of(fm.rot_c)
             roll_cd, pitch_cd, _ = rpy_of(fr.rot_c)
-            st.chest = chest_posture_step(st.chest, roll_cd, pitch_cd, roll_c, pitch_c, self.chest_params, self.dt)
+            st.chest = chest_posture_step(st.chest, roll_cd, pitch_cd, roll_c, pitch_c, self.chest_params, self.h)
             out.rot_r = modified_foot_rotation(base_r, *st.feet.r)  # eq. (15)
             out.rot_l = modified_foot_rotation(base_l, *st.feet.l)
             # In single support the body turns about the support foot by the
@@ -457,7 +470,7 @@ class Stabilizer:
                 float(pr_g[2]),
                 float(pl_g[2]),
                 self.landing_params,
-                self.dt,
+                self.h,
                 rise=rise,
             )
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])

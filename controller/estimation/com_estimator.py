@@ -49,12 +49,16 @@ class ComEstimator:
         P = solve_discrete_are(self.Ad.T, C.T, Q, R)
         self.L = (P @ C.T @ np.linalg.inv(C @ P @ C.T + R)).reshape(2)
 
-    def step(self, state: np.ndarray, c_meas: np.ndarray, p_meas: np.ndarray | None) -> np.ndarray:
+    def step(self, state: np.ndarray, c_meas: np.ndarray, p_meas: np.ndarray | None, ticks: int = 1) -> np.ndarray:
         """One tick. ``state``: (2, 2) array, rows [position, velocity], columns
         (x, y), m and m/s. ``c_meas``: kinematic CoM (x, y); ``p_meas``: measured
-        ZMP (x, y) or None (no contact: ballistic, use c as the ZMP)."""
+        ZMP (x, y) or None (no contact: ballistic, use c as the ZMP).
+        ``ticks``: how many ``dt`` have passed since the last step (the model
+        predicts over all of them, the ZMP held; then one correction)."""
         p = np.asarray(p_meas if p_meas is not None else state[0], dtype=float)
         pred = self.Ad @ state + np.outer(self.Bd, p)
+        for _ in range(ticks - 1):
+            pred = self.Ad @ pred + np.outer(self.Bd, p)
         innov = np.asarray(c_meas, dtype=float)[:2] - pred[0]
         return pred + np.outer(self.L, innov)
 

@@ -159,6 +159,27 @@ def test_com_estimator_recovers_velocity_of_a_pendulum():
     assert np.mean(errs) < 0.02
 
 
+def test_com_estimator_spans_missed_ticks():
+    """Sensors every third tick (two missed): with ``ticks=3`` the observer
+    predicts over the whole 15 ms, so it follows the pendulum as it does at
+    every tick; stepping as if 5 ms had passed, its velocity lags far behind."""
+    p = ComEstimatorParams()
+    est = ComEstimator(p)
+    w2 = p.g / p.z_c
+    zmp = np.array([0.02, -0.01])
+    c, v = np.array([0.0, 0.0]), np.array([0.1, -0.05])
+    s_span, s_one = ComEstimator.init(c), ComEstimator.init(c)
+    s_span[1] = s_one[1] = v
+    for _ in range(60):  # 0.9 s, sampled every 3 ticks
+        for _ in range(3):
+            a = w2 * (c - zmp)
+            c, v = c + v * DT + 0.5 * a * DT**2, v + a * DT
+        s_span = est.step(s_span, c, zmp, ticks=3)
+        s_one = est.step(s_one, c, zmp)
+    assert np.abs(s_span[1] - v).max() < 0.02 * np.abs(v).max()
+    assert np.abs(s_one[1] - v).max() > 0.2 * np.abs(v).max()
+
+
 def test_reframe_state():
     s = np.array([[0.3, 0.1], [0.2, 0.0]])
     out = reframe(s, np.array([0.3, 0.0]), math.pi / 2)

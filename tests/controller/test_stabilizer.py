@@ -246,3 +246,38 @@ def test_missed_sensor_ticks_keep_calibration_and_the_pattern_on_the_robot_clock
     assert all(samples[t] == min(t - ticks[0], pat.n - 1) for t in ticks)
     tr = emu.truth()
     assert core.state == "standing" and tr.base_pos[0] > 2.2
+
+
+@pytest.mark.integration
+def test_a_walk_survives_a_quarter_of_its_sensor_ticks_missed(kin):
+    """Realtime, a controller that runs late misses sensor ticks: the emulator
+    steps on with the last command, and the next sensors the controller reads
+    are some ticks newer. Its filters and integrators (attitude, CoM observer,
+    foot damping, chest, force difference, landing) must advance by the robot's
+    time, not by one tick per message read: advanced one tick per message, this
+    walk fell 7.8 s into it (with 1 tick in 10 missed it walked, its CoP 53 mm
+    RMS off p^d* against 33 mm with none missed)."""
+    from dataclasses import replace
+
+    base = Config()
+    cfg = replace(base, sim=replace(base.sim, seed=1), controller=replace(base.controller, autostart="walk"))
+    core = Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    rng = np.random.default_rng(99)
+    missed = walking = 0
+    for _ in range(int(35.0 / 0.005)):
+        s = emu.sensors()
+        walking += core.state == "walking"
+        if core.state == "walking" and rng.random() < 0.25:
+            missed += 1  # this tick's sensors never reach the controller
+        else:
+            core.last_tick = s.tick
+            emu.set_command(core.step(s))
+        emu.step()
+        if core.state == "fallen" or any(e[0] == "pattern_end" for e in core.events):
+            break
+    tr = emu.truth()
+    assert core.state != "fallen", core.reason
+    assert any(e[0] == "pattern_end" for e in core.events), "the walk did not end"
+    assert missed > 0.2 * walking  # a quarter of the walk's ticks
+    assert tr.base_pos[2] > 0.8 and tr.com[0] > 2.0  # upright, and it walked its 10 steps' 2.4 m
