@@ -492,7 +492,13 @@ class ControllerService:
         self.tele_q: queue.Queue[Any] = queue.Queue(maxsize=200)
         """Telemetry, pattern announcements (tuples) and None (stop), for the publishing thread."""
         self.pub_tele = session.declare_publisher(k.telemetry, express=False, congestion_control=cc)
-        self.pub_pattern = session.declare_publisher(k.pattern)
+        # the pattern's announcement (tens of kB, so fragmented) must arrive:
+        # dropped, a run or a replay has no pattern to judge the walk by. BLOCK
+        # (this thread, off the tick, may wait for the queue) at a lower
+        # priority than the tick's messages, so it never delays them
+        self.pub_pattern = session.declare_publisher(
+            k.pattern, congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.DATA_LOW
+        )
         self.tele_thread = threading.Thread(target=self._tele_loop, name="telemetry", daemon=True)
         self.tele_thread.start()
         self.counters = {

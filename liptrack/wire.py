@@ -244,6 +244,9 @@ class SimStatus(Struct, kw_only=True, forbid_unknown_fields=True):
     """Divergences (the robot was reset) since the emulator started."""
     sensors_sent: int = 0
     """Sensor messages published (lockstep republishes included)."""
+    sensors_republished: int = 0
+    """Of those, lockstep's republishes of a tick's sensors (no command came in
+    ``republish_s``): a controller sees each as a duplicate."""
     commands_applied: int = 0
     """Ticks whose physics ran with a fresh command answering their sensors."""
     ticks_without_command: int = 0

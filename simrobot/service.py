@@ -85,6 +85,7 @@ class SimService:
         self.watchdog_trips = 0
         self.sensors_sent = 0
         """Sensor messages published (republishes included)."""
+        self.sensors_republished = 0
         self.commands_applied = 0
         """Ticks whose physics ran with a fresh command answering them."""
         self.late_applied = 0
@@ -144,6 +145,7 @@ class SimService:
             physics_warnings=e.physics_warnings,
             physics_errors=e.physics_errors,
             sensors_sent=self.sensors_sent,
+            sensors_republished=self.sensors_republished,
             commands_applied=self.commands_applied,
             ticks_without_command=max(0, self.ticks_total - self.commands_applied - self.lead_ticks),
             overruns=self.overruns,
@@ -352,6 +354,7 @@ class SimService:
                 # a pipelined plant, the tick before it again)
                 self.pub_sensors.put(self._sensor_bytes)
                 self.sensors_sent += 1
+                self.sensors_republished += 1
                 last_pub = now
             if now - self.last_cmd_wall > self.scfg.watchdog_s:
                 self.set_state("waiting")

@@ -364,6 +364,12 @@ def run_scenario(opts: RunOptions) -> RunResult:
             # last messages arrive, so this summary and the recording agree
             stop_procs([ctrl_p])
             time.sleep(0.3)
+            if keep:
+                try:  # the emulator's counters, once nothing more can change them
+                    st = _query(session, keys.sim_control, wire.SimControlRequest(op="status"), wire.SimControlReply)
+                    state["sim_status"] = st.status
+                except RuntimeError:
+                    pass
             for s_ in subs:
                 s_.undeclare()
     except Exception as e:
@@ -383,6 +389,7 @@ def run_scenario(opts: RunOptions) -> RunResult:
             "events": state["events"],
             "patterns": state["patterns"],
             "t0_tick": state["t0_tick"],
+            "sim_status": state.get("sim_status"),
         }
     return res
 

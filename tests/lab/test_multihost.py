@@ -140,7 +140,13 @@ def test_two_robots_one_network_no_crosstalk():
         r = results[n]
         assert r.ok and not r.fell and r.steps_completed == 2, (n, r.error)
         last = r.data["tele"][-1]
-        assert last.stale_sensors == 0 and last.bad_messages == 0 and last.duplicate_sensors < 50
+        assert last.stale_sensors == 0 and last.bad_messages == 0, last
+        # every duplicate the controller saw is one its own emulator republished
+        # (lockstep, no command within republish_s): none came twice, or from
+        # the other robot. How many there are depends on the machine's load
+        # (0-3 alone, 59-101 here beside two busy processes): not asserted
+        sim = r.data["sim_status"]
+        assert sim is not None and last.duplicate_sensors <= sim.sensors_republished, (last, sim)
     resets: dict[str, dict[str, set[int]]] = {n: {"sensors": set(), "command": set()} for n in names}
     for key, payload in seen:
         robot = key.split("/")[1]
