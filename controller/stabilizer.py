@@ -78,9 +78,12 @@ from liptrack.params import Gains, LandingParams, Thresholds
 SOLE_X = (-0.09, 0.13)
 SOLE_Y = (-0.055, 0.055)
 SUPPORTS = ("double", "right", "left")
-MAX_ELAPSED_TICKS = 20
-"""The most ticks one cycle advances its filters by (0.1 s at 5 ms): beyond
-that the sensors are gone (the daemon's sensor_timeout_s) and the state is stale."""
+MAX_ELAPSED_TICKS = 5
+"""The most ticks one cycle advances its filters by (25 ms at 5 ms). Over a
+longer gap the damping laws' explicit steps, taken on one stale measurement,
+overshoot: in-process, with sensors missed in runs of 6 ticks (1 in 5 of the
+walk's), 3 of 3 walks fell with a cap of 20 and none with 5 (tuning seeds 0-2;
+caps 2, 3, 5, 20 walked 6, 5, 6, 3 of 6 runs, runs of 6 and scattered misses)."""
 
 
 @dataclass
