@@ -16,6 +16,7 @@ import threading
 import time
 
 import pytest
+import zenoh
 
 from liptrack.net import open_session
 from tests.helpers import Net
@@ -46,8 +47,6 @@ def test_a_subscriber_stalled_for_1_5_s_loses_no_message():
     key = f"{net.keys.ns}/stall"
     stop_pub = threading.Event()
     with open_session(net.config) as s:  # owns the meeting endpoint, as the emulator does
-        import zenoh
-
         pub = s.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.DROP)
         body = bytearray(2000)  # about a sensor message's size
 
