@@ -165,61 +165,77 @@ def test_dashboard_end_to_end(tmp_path):
                 # small: Chromium draws WebGL on the CPU here (SwiftShader); at 1000 x 700 a
                 # page script waited 75-125 s for the renderer beside the realtime robot
                 page = b.new_page(viewport={"width": 640, "height": 400})
-                # the tick threads run first (SCHED_FIFO): beside them the browser got
-                # too little CPU for Playwright's 30 s default, for 17-90 s at a time
-                page.set_default_timeout(90_000)
-                # the page loads before the robot starts, as when someone opens the
-                # dashboard first: on 2 cores, loading it beside the two realtime
-                # tick threads took over 60 s of the software-rendered browser's time
-                page.goto(f"http://127.0.0.1:{port}/")
-                page.get_by_text("Tuning", exact=True).wait_for(timeout=60000)
-                # realtime, as people use the dashboard (lockstep would take both cores from the browser)
-                sim = spawn(["simrobot", *net.args, "--mode", "realtime"])
-                procs += [sim, spawn(["controller", *net.args, "--mode", "realtime"])]
-                wait_alive(s, net.keys.alive_ctrl)
-                # the status line, not the hidden Tuning tab's "foot_t_standing"
-                page.get_by_text(re.compile(r"Controller:\s*standing")).first.wait_for(timeout=180_000)
-                page.wait_for_timeout(1500)
-                img = _shot3d(page)
-                center = img[img.shape[0] // 4 : 3 * img.shape[0] // 4, img.shape[1] // 4 : 3 * img.shape[1] // 4]
-                assert len(np.unique(center.reshape(-1, center.shape[-1]), axis=0)) > 50  # not blank
-                # the rest needs the controller's parameters and a session file, not
-                # the robot: without the emulator's tick the browser gets the CPU back
-                stop(sim)
-                # tuning: change k_c in the page, the controller's parameter changes
-                page.get_by_text("Tuning", exact=True).click()
-                box = _input_after(page, "k_c [1/s]")
-                box.fill("3.5")
-                box.press("Enter")
-                page.wait_for_timeout(300)
-                page.get_by_role("button", name="Apply", exact=True).click()
-                page.get_by_text("applied: k_c").wait_for(timeout=10000)
-                got = msgspec.json.decode(query(s, net.keys.params, None))
-                assert got["params"]["k_c"] == 3.5
-                # a rejected value shows the controller's reason; the control returns to the value in force
-                box.fill("-1")
-                box.press("Enter")
-                page.wait_for_timeout(300)
-                page.get_by_role("button", name="Apply", exact=True).click()
-                page.get_by_text("out of range").first.wait_for(timeout=10000)
-                page.wait_for_timeout(500)
-                assert float(box.input_value()) == 3.5
-                assert msgspec.json.decode(query(s, net.keys.params, None))["params"]["k_c"] == 3.5
-                # replay: open the session and scrub: the robot moves
-                page.get_by_text("Replay", exact=True).click()
-                page.get_by_role("button", name="Open", exact=True).click()
-                page.get_by_text("s.mcap").first.wait_for(timeout=30000)
-                t_box = _input_after(page, "Time [s]")
-                t_box.fill("1.0")
-                t_box.press("Enter")
-                page.wait_for_timeout(1500)
-                a = _shot3d(page)
-                t_box.fill(f"{rec.ticks * 0.005 + 3:.1f}")
-                t_box.press("Enter")
-                page.wait_for_timeout(1500)
-                c = _shot3d(page)
-                assert np.mean(np.any(a != c, axis=-1)) > 0.001  # the view changed: the robot moved
-                b.close()
+                try:
+                    # the tick threads run first (SCHED_FIFO): beside them the browser got
+                    # too little CPU for Playwright's 30 s default, for 17-90 s at a time
+                    page.set_default_timeout(90_000)
+                    # the page loads before the robot starts, as when someone opens the
+                    # dashboard first: on 2 cores, loading it beside the two realtime
+                    # tick threads took over 60 s of the software-rendered browser's time
+                    page.goto(f"http://127.0.0.1:{port}/")
+                    page.get_by_text("Tuning", exact=True).wait_for(timeout=60000)
+                    # realtime, as people use the dashboard (lockstep would take both cores from the browser)
+                    sim = spawn(["simrobot", *net.args, "--mode", "realtime"])
+                    procs += [sim, spawn(["controller", *net.args, "--mode", "realtime"])]
+                    wait_alive(s, net.keys.alive_ctrl)
+                    # the status line, not the hidden Tuning tab's "foot_t_standing"
+                    page.get_by_text(re.compile(r"Controller:\s*standing")).first.wait_for(timeout=180_000)
+                    page.wait_for_timeout(1500)
+                    img = _shot3d(page)
+                    center = img[img.shape[0] // 4 : 3 * img.shape[0] // 4, img.shape[1] // 4 : 3 * img.shape[1] // 4]
+                    assert len(np.unique(center.reshape(-1, center.shape[-1]), axis=0)) > 50  # not blank
+                    # the rest needs the controller's parameters and a session file, not
+                    # the robot: without the emulator's tick the browser gets the CPU back
+                    stop(sim)
+                    # tuning: change k_c in the page, the controller's parameter changes
+                    page.get_by_text("Tuning", exact=True).click()
+                    box = _input_after(page, "k_c [1/s]")
+                    box.fill("3.5")
+                    box.press("Enter")
+                    page.wait_for_timeout(300)
+                    page.get_by_role("button", name="Apply", exact=True).click()
+                    page.get_by_text("applied: k_c").wait_for(timeout=10000)
+                    got = msgspec.json.decode(query(s, net.keys.params, None))
+                    assert got["params"]["k_c"] == 3.5
+                    # a rejected value shows the controller's reason; the control returns to the value in force
+                    box.fill("-1")
+                    box.press("Enter")
+                    page.wait_for_timeout(300)
+                    page.get_by_role("button", name="Apply", exact=True).click()
+                    page.get_by_text("out of range").first.wait_for(timeout=10000)
+                    page.wait_for_timeout(500)
+                    assert float(box.input_value()) == 3.5
+                    assert msgspec.json.decode(query(s, net.keys.params, None))["params"]["k_c"] == 3.5
+                    # replay: open the session and scrub: the robot moves
+                    page.get_by_text("Replay", exact=True).click()
+                    page.get_by_role("button", name="Open", exact=True).click()
+                    page.get_by_text("s.mcap").first.wait_for(timeout=30000)
+                    t_box = _input_after(page, "Time [s]")
+                    t_box.fill("1.0")
+                    t_box.press("Enter")
+                    page.wait_for_timeout(1500)
+                    a = _shot3d(page)
+                    t_box.fill(f"{rec.ticks * 0.005 + 3:.1f}")
+                    t_box.press("Enter")
+                    page.wait_for_timeout(1500)
+                    c = _shot3d(page)
+                    assert np.mean(np.any(a != c, axis=-1)) > 0.001  # the view changed: the robot moved
+                    b.close()
+                except Exception as e:
+                    raise AssertionError(f"{e}\n{_state_of(page, dash)}") from e
+
+
+def _state_of(page, dash) -> str:
+    """What the page showed and how the dashboard process was, for a failure's message."""
+    try:
+        text = page.evaluate("document.body.innerText")[:600]
+    except Exception as e:  # the page itself gone
+        text = f"(no page text: {e})"
+    alive = "running" if dash.poll() is None else f"exited with code {dash.returncode}"
+    err = ""
+    if dash.poll() is not None and dash.stderr is not None:
+        err = dash.stderr.read().decode(errors="replace")[-1500:]
+    return f"dashboard {alive}; page text: {text!r}; dashboard stderr: {err!r}"
 
 
 def _shot3d(page) -> np.ndarray:
