@@ -135,9 +135,8 @@ class Stabilizer:
     ) -> None:
         self.kin = kin
         self.dt = dt
-        self.h = dt
-        """Seconds since the previous cycle: ``dt`` times the ticks it spans."""
         self.h_ticks = 1
+        """Robot ticks the current cycle spans (1 unless sensors were missed)."""
         self.att_params = attitude or AttitudeParams()
         self.foot_sensor = foot_sensor or FootSensorGeometry()
         self.thresholds = thresholds or Thresholds()
@@ -147,6 +146,11 @@ class Stabilizer:
         self.set_gains(gains or Gains())
 
     # ----------------------------------------------------------------- gains
+    @property
+    def h(self) -> float:
+        """Seconds the current cycle spans: ``dt`` times :attr:`h_ticks`."""
+        return self.dt * self.h_ticks
+
     def set_gains(self, gains: Gains) -> None:
         """Apply a validated gain set (at a tick boundary)."""
         self.gains = gains
@@ -280,7 +284,6 @@ class Stabilizer:
         """
         t0 = time.perf_counter()
         self.h_ticks = min(max(int(elapsed_ticks), 1), MAX_ELAPSED_TICKS)
-        self.h = self.dt * self.h_ticks
         st = self.state
         g = self.gains
         fb = feedback and g.stabilizer

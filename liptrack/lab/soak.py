@@ -160,8 +160,8 @@ def soak(minutes: float, progress: Any = None, record: bool = False) -> dict[str
             stop_procs(list(procs.values()))
     with lock:
         tk = sorted(set(ticks))
-    lost = (tk[-1] - tk[0] + 1 - len(tk)) if tk else 0
     gaps = _gaps(tk)
+    lost = sum(n for _, n in gaps)
     first, last = samples[0], samples[-1]
     # from the first sample; and from the one after the first 5 minutes, which
     # leaves out the one-off growth of the start (pattern generation, buffers)

@@ -10,12 +10,14 @@ from liptrack.config import Config
 from simrobot.emulator import Emulator
 
 
-def closed_loop(core, emu, seconds, until=None):
+def closed_loop(core, emu, seconds, until=None, deliver=None):
+    """``deliver(core)``: whether this tick's sensors reach the controller
+    (default all); one that does not leaves the emulator on the last command."""
     for _ in range(int(seconds / 0.005)):
         s = emu.sensors()
-        core.last_tick = s.tick
-        cmd = core.step(s)
-        emu.set_command(cmd)
+        if deliver is None or deliver(core):
+            core.last_tick = s.tick
+            emu.set_command(core.step(s))
         emu.step()
         if until is not None and until(core):
             break
@@ -264,19 +266,22 @@ def test_a_walk_survives_a_quarter_of_its_sensor_ticks_missed(kin):
     core = Core(cfg, kin)
     emu = Emulator(cfg.sim)
     rng = np.random.default_rng(99)
-    missed = walking = 0
-    for _ in range(int(35.0 / 0.005)):
-        s = emu.sensors()
-        walking += core.state == "walking"
-        if core.state == "walking" and rng.random() < 0.25:
-            missed += 1  # this tick's sensors never reach the controller
-        else:
-            core.last_tick = s.tick
-            emu.set_command(core.step(s))
-        emu.step()
-        if core.state == "fallen" or any(e[0] == "pattern_end" for e in core.events):
-            break
-    tr = emu.truth()
+    count = {"missed": 0, "walking": 0}
+
+    def deliver(core) -> bool:
+        if core.state != "walking":
+            return True
+        count["walking"] += 1
+        if rng.random() < 0.25:
+            count["missed"] += 1  # this tick's sensors never reach the controller
+            return False
+        return True
+
+    def ended(core) -> bool:
+        return core.state == "fallen" or any(e[0] == "pattern_end" for e in core.events)
+
+    tr = closed_loop(core, emu, 35.0, until=ended, deliver=deliver)
+    missed, walking = count["missed"], count["walking"]
     assert core.state != "fallen", core.reason
     assert any(e[0] == "pattern_end" for e in core.events), "the walk did not end"
     assert missed > 0.2 * walking  # a quarter of the walk's ticks

@@ -17,9 +17,7 @@ import time
 
 import pytest
 import zenoh
-
-from liptrack.net import open_session
-from tests.helpers import Net
+from helpers import Net, client
 
 SUBSCRIBER = r"""
 import json, sys, threading
@@ -46,7 +44,7 @@ def test_a_subscriber_stalled_for_1_5_s_loses_no_message():
     net = Net()
     key = f"{net.keys.ns}/stall"
     stop_pub = threading.Event()
-    with open_session(net.config) as s:  # owns the meeting endpoint, as the emulator does
+    with client(net) as s:  # owns the meeting endpoint, as the emulator does
         pub = s.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.DROP)
         body = bytearray(2000)  # about a sensor message's size
 
