@@ -78,6 +78,9 @@ def summarise(label: str, results: list[RunResult], turn_deg: float | None) -> d
         "zmp_rms_m_median": _median([r.zmp_rms_m for r in survived]),
         "zmp_rms_m_max": _max([r.zmp_rms_m for r in survived]),
         "zmp_mod_rms_m_median": _median([r.zmp_mod_rms_m for r in survived]),
+        "zmp_mod_rms_double_m_median": _median([r.zmp_mod_rms_double_m for r in survived]),
+        "zmp_mod_rms_single_m_median": _median([r.zmp_mod_rms_single_m for r in survived]),
+        "zmp_mod_model_tp_m_median": _median([r.zmp_mod_model_tp_m for r in survived]),
         "foot_err_max_m": _max([r.foot_err_max_m for r in survived]),
         "distance_m_median": _median([r.distance_m for r in survived]),
     }
@@ -153,15 +156,18 @@ def markdown(figs: dict[str, Any]) -> str:
         "Figures from the emulator's truth over the seeds that did not fall (medians, and the worst seed).",
         "",
         "| scenario | plant | stabilizer | survived | CoM rms (median / worst) mm | ZMP rms mm | "
-        "CoP vs p^d* rms mm | worst foot error mm | yaw error max deg | fell (seeds) | errors |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "CoP vs p^d* rms mm (double / single support) | eq. (22) model, T_p 50 ms, mm | "
+        "worst foot error mm | yaw error max deg | fell (seeds) | errors |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in figs["table"]:
         yaw = r.get("yaw_err_deg_max")
         L.append(
             f"| {r['scenario']} | {r['plant']} | {'on' if r['stabilizer'] else 'off'} | {r['survived']}/{r['n']} | "
             f"{_mm(r['com_rms_m_median'])} / {_mm(r['com_rms_m_max'])} | "
-            f"{_mm(r['zmp_rms_m_median'])} / {_mm(r['zmp_rms_m_max'])} | {_mm(r['zmp_mod_rms_m_median'])} | "
+            f"{_mm(r['zmp_rms_m_median'])} / {_mm(r['zmp_rms_m_max'])} | {_mm(r['zmp_mod_rms_m_median'])} "
+            f"({_mm(r.get('zmp_mod_rms_double_m_median'))} / {_mm(r.get('zmp_mod_rms_single_m_median'))}) | "
+            f"{_mm(r.get('zmp_mod_model_tp_m_median'))} | "
             f"{_mm(r['foot_err_max_m'])} | {'-' if yaw is None else f'{yaw:.1f}'} | "
             f"{', '.join(map(str, r['fell_seeds'])) or '-'} | {len(r['errors']) or '-'} |"
         )

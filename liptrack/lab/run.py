@@ -103,6 +103,13 @@ class RunResult:
     late_ticks: int
     wall_s: float
     realtime_factor: float
+    zmp_mod_rms_double_m: float | None = None
+    """``zmp_mod_rms_m`` over the double-support ticks, m."""
+    zmp_mod_rms_single_m: float | None = None
+    """``zmp_mod_rms_m`` over the single-support ticks, m."""
+    zmp_mod_model_tp_m: float | None = None
+    """What eq. (22)'s model (a lag of the paper's T_p = 50 ms) would score as
+    ``zmp_mod_rms_m`` on the same p^d*, m (a model figure, not a measurement)."""
     compute_p50_ms: float | None = None
     compute_p99_ms: float | None = None
     record: str | None = None
@@ -490,6 +497,9 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
         start_offset_m=figs["start_offset_m"],
         est_com_rms_m=figs["est_com_rms_m"],
         est_zmp_rms_m=figs["est_zmp_rms_m"],
+        zmp_mod_rms_double_m=figs["zmp_mod_rms_double_m"],
+        zmp_mod_rms_single_m=figs["zmp_mod_rms_single_m"],
+        zmp_mod_model_tp_m=figs["zmp_mod_model_tp_m"],
         physics_errors=int(physics_errors),
         ticks=int(ticks),
         late_ticks=int(late),

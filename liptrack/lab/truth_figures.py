@@ -9,6 +9,15 @@ walked, from what the emulator measured:
 * ``zmp_mod_rms_m``: the truth centre of pressure against the controller's
   modified ZMP p^d* (eq. 26) of the same tick: how well the posture/force
   layer realises the ZMP it is asked for;
+* ``zmp_mod_rms_double_m``, ``zmp_mod_rms_single_m``: the same over the
+  ticks of double and of single support (the pattern's phase);
+* ``zmp_mod_model_tp_m``: what a posture/force layer that realised p^d*
+  exactly as the paper's model assumes (eq. 22: a first-order lag of
+  ``t_p`` s, by default the paper's 50 ms) would score as ``zmp_mod_rms_m`` on the same p^d*
+  (the rms of that lag's output against its input). It is a model figure,
+  not a measurement: it says how far the paper's own premise puts the truth
+  CoP from p^d* on this walk, and so what ``zmp_mod_rms_m`` can be read
+  against (docs/equations.md);
 * ``foot_err_max_m``: the worst distance between a landed sole (truth) and
   its footstep in the plan.
 
@@ -73,19 +82,42 @@ def truth_ground_frame(tr: wire.Truth, support: str) -> tuple[np.ndarray, float]
     return 0.5 * (np.array(tr.sole_pos_r[:2]) + np.array(tr.sole_pos_l[:2])), mean_yaw(yr, yl)
 
 
+def lag_rms(points: np.ndarray, t_p: float, dt: float) -> float | None:
+    """The rms distance (m) between a sequence of points ``(n, 2)`` (m, one
+    per ``dt`` s) and its first-order lag of time constant ``t_p`` s, eq.
+    (22)'s model of the realised ZMP (the lag starts on the first point)."""
+    p = np.asarray(points, dtype=float)
+    if len(p) == 0:
+        return None
+    a = 1.0 - math.exp(-dt / t_p)
+    y = p[0].copy()
+    acc = 0.0
+    for i in range(1, len(p)):
+        y += a * (p[i] - y)
+        d = p[i] - y
+        acc += float(d @ d)
+    return math.sqrt(acc / len(p))
+
+
 def tracking_figures(
     truth: list[wire.Truth],
     tele: list[wire.Telemetry],
     patterns: list[wire.PatternInfo],
     until_tick: int | None = None,
+    t_p: float = 0.05,
 ) -> dict[str, Any]:
     """The figures over every tick a pattern was played (before ``until_tick``,
-    e.g. a fall). Ticks of another reset than the pattern's are ignored."""
+    e.g. a fall). Ticks of another reset than the pattern's are ignored.
+    ``t_p``: the ZMP delay (s) of the model figure ``zmp_mod_model_tp_m``."""
     by_tick = {(m.reset_count, m.tick): m for m in truth}
     tele_by = {(m.reset_count, m.tick): m for m in tele}
     com_err: list[float] = []
     zmp_err: list[float] = []
     mod_err: list[float] = []
+    mod_err_double: list[float] = []
+    mod_err_single: list[float] = []
+    mod_runs: list[list[tuple[float, float]]] = []  # p^d* placed on the truth feet, per pattern
+    dt = 0.005
     foot_err: list[float] = []
     start_offset = None
     pats = sorted(patterns, key=lambda p: (p.reset_count, p.tick))
@@ -108,6 +140,9 @@ def tracking_figures(
             com_err.append(math.hypot(tr.com[0] - com_w[i, 0], tr.com[1] - com_w[i, 1]))
             if tr.cop is not None:
                 zmp_err.append(math.hypot(tr.cop[0] - zmp_w[i, 0], tr.cop[1] - zmp_w[i, 1]))
+        dt = pi.dt
+        run: list[tuple[float, float]] = []
+        mod_runs.append(run)
         for tick in range(pi.tick, last + 1):
             tm = tele_by.get((pi.reset_count, tick))
             tr = by_tick.get((pi.reset_count, tick))
@@ -117,7 +152,10 @@ def tracking_figures(
             c, s = math.cos(yaw), math.sin(yaw)
             px = o[0] + c * tm.zmp_mod[0] - s * tm.zmp_mod[1]
             py = o[1] + s * tm.zmp_mod[0] + c * tm.zmp_mod[1]
-            mod_err.append(math.hypot(tr.cop[0] - px, tr.cop[1] - py))
+            e = math.hypot(tr.cop[0] - px, tr.cop[1] - py)
+            mod_err.append(e)
+            (mod_err_double if tm.support == "double" else mod_err_single).append(e)
+            run.append((px, py))
         for ld in pi.landings:
             tick = pi.tick + ld.k + LANDING_SETTLE_TICKS
             if tick > last:
@@ -140,12 +178,26 @@ def tracking_figures(
         "com_max_m": _max(com_err),
         "zmp_rms_m": _rms(zmp_err),
         "zmp_mod_rms_m": _rms(mod_err),
+        "zmp_mod_rms_double_m": _rms(mod_err_double),
+        "zmp_mod_rms_single_m": _rms(mod_err_single),
+        "zmp_mod_model_tp_m": _pooled_lag_rms(mod_runs, t_p, dt),
         "foot_err_max_m": _max(foot_err),
         "landings": len(foot_err),
         "start_offset_m": start_offset,
         "est_com_rms_m": _rms(est_c),
         "est_zmp_rms_m": _rms(est_z),
     }
+
+
+def _pooled_lag_rms(runs: list[list[tuple[float, float]]], t_p: float, dt: float) -> float | None:
+    """:func:`lag_rms` over several runs of points, pooled (each lag starts anew)."""
+    acc, n = 0.0, 0
+    for r in runs:
+        v = lag_rms(np.asarray(r), t_p, dt)
+        if v is not None:
+            acc += v * v * len(r)
+            n += len(r)
+    return math.sqrt(acc / n) if n else None
 
 
 def _start_offset(pi: wire.PatternInfo, tr: wire.Truth) -> float:

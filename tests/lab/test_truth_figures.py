@@ -101,12 +101,57 @@ def test_modified_zmp_is_placed_on_the_truth_feet():
     assert f["zmp_mod_rms_m"] == pytest.approx(0.002, abs=1e-9)
 
 
-def _tele(tick: int, zmp_mod: list[float]) -> wire.Telemetry:
+def _tele(tick: int, zmp_mod: list[float], support: str = "double") -> wire.Telemetry:
     from wire_samples import sample
 
     m = sample(wire.Telemetry)
-    m.tick, m.state, m.support, m.zmp_mod, m.reset_count = tick, "walking", "double", zmp_mod, 0
+    m.tick, m.state, m.support, m.zmp_mod, m.reset_count = tick, "walking", support, zmp_mod, 0
     return m
+
+
+def test_modified_zmp_error_split_by_support_phase():
+    """30 ticks of double support with the truth CoP 6 mm off p^d*, then 10 of
+    single support (on the right sole) 2 mm off: each phase's rms is its own
+    offset, and the whole is their pooled rms."""
+    n = 40
+    pi = info(0, n, [0.0, 0.0, 0.0])
+    trs, tele = [], []
+    for i in range(n):
+        double = i < 30
+        # p^d* = (0.01, 0) in the phase's ground frame: the soles' midpoint (0, 0),
+        # or the right sole (0, -0.08)
+        want = (0.01, 0.0) if double else (0.01, -0.08)
+        off = 0.006 if double else 0.002
+        trs.append(truth(i, (0.0, 0.0), (want[0], want[1] + off)))
+        tele.append(_tele(i, [0.01, 0.0], "double" if double else "right"))
+    f = tracking_figures(trs, tele, [pi])
+    assert f["zmp_mod_rms_double_m"] == pytest.approx(0.006, abs=1e-12)
+    assert f["zmp_mod_rms_single_m"] == pytest.approx(0.002, abs=1e-12)
+    assert f["zmp_mod_rms_m"] == pytest.approx(math.sqrt((30 * 0.006**2 + 10 * 0.002**2) / 40), abs=1e-12)
+
+
+def test_lag_model_figure_of_a_ramp_is_its_speed_times_t_p():
+    """A first-order lag of T behind a ramp at v settles v T behind it (eq. 22):
+    p^d* moving at 0.5 m/s for 10 s, T_p = 50 ms: 25 mm, whatever the truth CoP
+    does; a p^d* at rest scores 0."""
+    from liptrack.lab.truth_figures import lag_rms
+
+    dt, v = 0.005, 0.5
+    ramp = np.array([[v * dt * i, 0.0] for i in range(2000)])
+    # the discrete lag settles at v dt / a - v dt behind, a = 1 - exp(-dt / T)
+    a = 1.0 - math.exp(-dt / 0.05)
+    lag = v * dt * (1.0 - a) / a
+    assert lag == pytest.approx(v * 0.05, rel=0.06)
+    assert lag_rms(ramp, 0.05, dt) == pytest.approx(lag, rel=0.02)
+    assert lag_rms(np.tile([0.3, -0.1], (100, 1)), 0.05, dt) == 0.0
+    # through tracking_figures: the same ramp as p^d*, in double support
+    n = 400
+    pi = info(0, n, [0.0, 0.0, 0.0])
+    trs = [truth(i, (0.0, 0.0), (0.0, 0.0)) for i in range(n)]
+    tele = [_tele(i, [v * dt * i, 0.0]) for i in range(n)]
+    f = tracking_figures(trs, tele, [pi], t_p=0.05)
+    assert f["zmp_mod_model_tp_m"] == pytest.approx(lag_rms(ramp[:n], 0.05, dt), rel=1e-9)
+    assert f["zmp_mod_model_tp_m"] > 0.02
 
 
 @pytest.mark.integration
