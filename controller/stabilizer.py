@@ -60,6 +60,7 @@ from controller.posture_force.chest_posture import ChestParams, ChestState, ches
 from controller.posture_force.foot_torque import (
     FootTorqueParams,
     FootTorqueState,
+    foot_tilt,
     foot_torque_step,
     modified_foot_rotation,
 )
@@ -435,8 +436,12 @@ class Stabilizer:
             roll_c, pitch_c, _ = rpy_of(fm.rot_c)
             roll_cd, pitch_cd, _ = rpy_of(fr.rot_c)
             st.chest = chest_posture_step(st.chest, roll_cd, pitch_cd, roll_c, pitch_c, self.chest_params, self.h)
-            out.rot_r = modified_foot_rotation(base_r, *st.feet.r)  # eq. (15)
-            out.rot_l = modified_foot_rotation(base_l, *st.feet.l)
+            # eq. (15), with eq. (14)'s tilt plus, in double support, a
+            # proportional term on the torque error (foot_p_double)
+            kp = g.foot_p_double if support == "double" else 0.0
+            lim = self.foot_params.limit_rad
+            out.rot_r = modified_foot_rotation(base_r, *foot_tilt(st.feet.r, ref_r, t_r, kp, lim))
+            out.rot_l = modified_foot_rotation(base_l, *foot_tilt(st.feet.l, ref_l, t_l, kp, lim))
             # In single support the body turns about the support foot by the
             # opposite of that foot's modification; carry the swing foot along so
             # it lands where the pattern puts it relative to the support foot.

@@ -64,6 +64,14 @@ class Gains:
     0: the feet's own T above (liptrack's option). The paper's T "retrieves the
     neutral point when the foot is in the air at swing phase"; a long T on the
     ground lets a support foot keep the tilt that fits a slope (docs/equations.md)."""
+    foot_p_double: float = 2.5e-4
+    """Proportional gain of the foot torque control in double support, rad per
+    N m (liptrack's addition to eq. 14; 0: eq. 14 alone). Each foot's tilt of
+    eq. (15) is eq. (14)'s output plus this times its torque error; with two
+    feet on the ground the body is held, so a tilt turns into torque through
+    the ankle's stiffness at once. 2.5e-4 (about 0.43 / K, K = 1714 N m/rad
+    the ankle servo and sole bush in series) was chosen on tuning seeds 0-4
+    (docs/equations.md)."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -169,6 +177,13 @@ SPECS: dict[str, Spec] = {
     ),
     "foot_t_contact": Spec(
         "float", 0.0, 1000.0, "s", "time constant T of a foot on the ground while walking (eq. 14; 0: the feet's own T)"
+    ),
+    "foot_p_double": Spec(
+        "float",
+        0.0,
+        0.002,
+        "rad/(N m)",
+        "proportional gain of the foot torque control in double support (added to eq. 14; 0: eq. 14 alone)",
     ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),

@@ -110,6 +110,22 @@ def foot_torque_step(
     return FootTorqueState(r=out[0], l=out[1])
 
 
+def foot_tilt(
+    state: tuple[float, float], tau_ref: np.ndarray, tau_meas: np.ndarray, k_p: float, limit_rad: float
+) -> tuple[float, float]:
+    """A foot's tilt (dphi, dtheta) for eq. (15), rad: eq. (14)'s state plus a
+    proportional term ``k_p`` (rad per N m) on its torque error (liptrack's
+    addition, used in double support), in eq. (14)'s sense: the same sign as
+    the direction eq. (14) integrates. ``tau_*``: reaction torques (x, y[, z])
+    in the foot's frame, N m. With ``k_p = 0`` it is the state itself."""
+    if k_p == 0.0:
+        return state
+    # eq. (14)'s error in the paper's floor convention: (-ref) - (-meas)
+    a = state[0] + k_p * (float(tau_meas[0]) - float(tau_ref[0]))
+    b = state[1] + k_p * (float(tau_meas[1]) - float(tau_ref[1]))
+    return (min(limit_rad, max(-limit_rad, a)), min(limit_rad, max(-limit_rad, b)))
+
+
 def modified_foot_rotation(rot_foot_ref_to_world: np.ndarray, dphi: float, dtheta: float) -> np.ndarray:
     """Eq. (15): R_i^d* = R_i^d R_rpy(dphi_i, dtheta_i, 0)."""
     return rot_foot_ref_to_world @ rpy(dphi, dtheta, 0.0)

@@ -10,6 +10,7 @@ from controller.posture_force.damping import damping_step, damping_step_scalar
 from controller.posture_force.foot_torque import (
     FootTorqueParams,
     FootTorqueState,
+    foot_tilt,
     foot_torque_step,
     modified_foot_rotation,
 )
@@ -197,3 +198,18 @@ def test_a_foot_on_an_edge_uses_the_edge_damping():
     assert on_edge(300.0, np.array([0.2, 0.0]), 40.0, sx, sy)  # beyond: measurement noise
     assert not on_edge(20.0, np.array([0.125, 0.0]), 40.0, sx, sy)  # not in contact
     assert not on_edge(300.0, None, 40.0, sx, sy)
+
+
+def test_foot_tilt_adds_a_proportional_term_in_eq_14s_direction():
+    """foot_p_double: the tilt is eq. (14)'s state plus k_p times the torque
+    error, in the direction eq. (14) itself integrates that error; k_p = 0 is
+    the state alone; the sum is clamped like the state."""
+    ref, meas = np.array([1.0, -2.0]), np.array([3.0, 1.0])  # reaction torques, N m
+    assert foot_tilt((0.01, -0.02), ref, meas, 0.0, 0.25) == (0.01, -0.02)
+    got = foot_tilt((0.01, -0.02), ref, meas, 1e-3, 0.25)
+    assert got == pytest.approx((0.01 + 1e-3 * 2.0, -0.02 + 1e-3 * 3.0), abs=1e-15)
+    # one tick of eq. (14) from zero on the same error moves the same way
+    p = FootTorqueParams(d_r=(100.0, 100.0), t_r=(1.0, 1.0), d_l=(100.0, 100.0), t_l=(1.0, 1.0))
+    st = foot_torque_step(FootTorqueState(), ref, meas, ref, meas, p, DT)
+    assert np.sign(st.r) == pytest.approx(np.sign(np.array(got) - (0.01, -0.02)))
+    assert foot_tilt((0.2, -0.2), ref, meas, 0.1, 0.25) == pytest.approx((0.25, 0.1), abs=1e-15)

@@ -125,3 +125,48 @@ def test_both_force_difference_variants_walk_ten_steps(kin, method):
     assert max(z) > 1e-4  # the force difference control acted
     assert (max(roll) > 1e-4) == (method == "pelvis_roll")  # through the pelvis, or not at all
     assert C.ROOT_BODY == "pelvis"
+
+
+def _double_support_error(kin, foot_p_double: float, seed: int = 0) -> tuple[float, float]:
+    """The first 3.2 s of the 10-step walk, in-process: the truth CoP against p^d* placed on the truth
+    feet (as ``zmp_mod_rms_m``), rms over the double and the single support, m."""
+    from controller.motion.pattern_io import builtin_cached
+    from liptrack.lab.truth_figures import truth_ground_frame
+
+    pat = builtin_cached("walk", kin)
+    core, emu, _tick = _standing(kin, seed=seed)
+    core.set_params({"foot_p_double": foot_p_double})
+    core.queued, core.queued_name = ("file", pat), "walk"
+    err = {"double": [], "single": []}
+    for _ in range(int(3.2 / 0.005)):
+        tr = emu.truth()  # this tick's truth, before the physics steps
+        s = emu.sensors()
+        core.last_tick = s.tick
+        emu.set_command(core.step(s))
+        emu.step()
+        assert core.state != "fallen", core.reason
+        L = core.stab.log
+        if core.state != "walking" or tr.cop is None:
+            continue
+        o, yaw = truth_ground_frame(tr, L["support"])
+        c, sn = np.cos(yaw), np.sin(yaw)
+        zx, zy = L["zmp_mod"]
+        p = (o[0] + c * zx - sn * zy, o[1] + sn * zx + c * zy)
+        err["double" if L["support"] == "double" else "single"].append(np.hypot(tr.cop[0] - p[0], tr.cop[1] - p[1]))
+    return tuple(float(np.sqrt(np.mean(np.square(err[k])))) for k in ("double", "single"))
+
+
+@pytest.mark.integration
+def test_proportional_foot_torque_term_realises_the_double_support_zmp_better(kin):
+    """foot_p_double (liptrack's addition to eq. 14): in double support the
+    realised ZMP misses p^d* because the feet's torque loops lag (the torques
+    eq. (9) asks for would put it on p^d*; docs/equations.md). The default
+    proportional term cuts that error by at least a fifth, and single support
+    (where it is off) is no worse than 2 mm. Seed 0 (a tuning seed), the first
+    3.2 s of the walk, measured: 62.8 -> 46.5 mm double, 30.8 -> 26.5 mm single."""
+    default = Config().controller.gains.foot_p_double
+    assert default > 0.0
+    off = _double_support_error(kin, 0.0)
+    on = _double_support_error(kin, default)
+    assert on[0] < 0.8 * off[0], (on, off)
+    assert on[1] < off[1] + 0.002, (on, off)
