@@ -392,7 +392,10 @@ class Dashboard:
                         v = [0.0, 0.0, 0.0]
                     h = g.add_vector3(label, initial_value=tuple(float(x) for x in v), step=0.001, hint=d["doc"] + rng)
                 else:
-                    h = g.add_number(label, initial_value=float(v), step=1e-4, hint=d["doc"] + rng)
+                    # fine enough for the smallest gains (foot_p_double: 2.5e-4 of at most 2e-3)
+                    hi = d.get("max")
+                    step = min(1e-4, hi / 1000.0) if hi is not None and 0.0 < hi < 0.1 else 1e-4
+                    h = g.add_number(label, initial_value=float(v), step=step, hint=d["doc"] + rng)
                 self.gui_params[name] = h
 
     def _show_params(self) -> None:
