@@ -116,8 +116,7 @@ def tracking_figures(
     mod_err: list[float] = []
     mod_err_double: list[float] = []
     mod_err_single: list[float] = []
-    mod_runs: list[list[tuple[float, float]]] = []  # p^d* placed on the truth feet, per pattern
-    dt = 0.005
+    mod_runs: list[tuple[list[tuple[float, float]], float]] = []  # p^d* on the truth feet, and dt, per pattern
     foot_err: list[float] = []
     start_offset = None
     pats = sorted(patterns, key=lambda p: (p.reset_count, p.tick))
@@ -140,9 +139,8 @@ def tracking_figures(
             com_err.append(math.hypot(tr.com[0] - com_w[i, 0], tr.com[1] - com_w[i, 1]))
             if tr.cop is not None:
                 zmp_err.append(math.hypot(tr.cop[0] - zmp_w[i, 0], tr.cop[1] - zmp_w[i, 1]))
-        dt = pi.dt
         run: list[tuple[float, float]] = []
-        mod_runs.append(run)
+        mod_runs.append((run, pi.dt))
         for tick in range(pi.tick, last + 1):
             tm = tele_by.get((pi.reset_count, tick))
             tr = by_tick.get((pi.reset_count, tick))
@@ -180,7 +178,7 @@ def tracking_figures(
         "zmp_mod_rms_m": _rms(mod_err),
         "zmp_mod_rms_double_m": _rms(mod_err_double),
         "zmp_mod_rms_single_m": _rms(mod_err_single),
-        "zmp_mod_model_tp_m": _pooled_lag_rms(mod_runs, t_p, dt),
+        "zmp_mod_model_tp_m": _pooled_lag_rms(mod_runs, t_p),
         "foot_err_max_m": _max(foot_err),
         "landings": len(foot_err),
         "start_offset_m": start_offset,
@@ -189,10 +187,11 @@ def tracking_figures(
     }
 
 
-def _pooled_lag_rms(runs: list[list[tuple[float, float]]], t_p: float, dt: float) -> float | None:
-    """:func:`lag_rms` over several runs of points, pooled (each lag starts anew)."""
+def _pooled_lag_rms(runs: list[tuple[list[tuple[float, float]], float]], t_p: float) -> float | None:
+    """:func:`lag_rms` over several runs of points (each with its ``dt``), pooled;
+    each lag starts anew."""
     acc, n = 0.0, 0
-    for r in runs:
+    for r, dt in runs:
         v = lag_rms(np.asarray(r), t_p, dt)
         if v is not None:
             acc += v * v * len(r)
