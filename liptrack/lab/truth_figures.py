@@ -82,6 +82,14 @@ def truth_ground_frame(tr: wire.Truth, support: str) -> tuple[np.ndarray, float]
     return 0.5 * (np.array(tr.sole_pos_r[:2]) + np.array(tr.sole_pos_l[:2])), mean_yaw(yr, yl)
 
 
+def place_on_truth_feet(tr: wire.Truth, support: str, p_local: list[float] | np.ndarray) -> tuple[float, float]:
+    """A point (x, y) of the controller's ground frame (Fig. 8: p^d*, say)
+    placed on the ground frame of the truth soles for ``support``, world, m."""
+    o, yaw = truth_ground_frame(tr, support)
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (o[0] + c * p_local[0] - s * p_local[1], o[1] + s * p_local[0] + c * p_local[1])
+
+
 def lag_rms(points: np.ndarray, t_p: float, dt: float) -> float | None:
     """The rms distance (m) between a sequence of points ``(n, 2)`` (m, one
     per ``dt`` s) and its first-order lag of time constant ``t_p`` s, eq.
@@ -146,10 +154,7 @@ def tracking_figures(
             tr = by_tick.get((pi.reset_count, tick))
             if tm is None or tr is None or tr.cop is None or tm.state != "walking":
                 continue
-            o, yaw = truth_ground_frame(tr, tm.support)
-            c, s = math.cos(yaw), math.sin(yaw)
-            px = o[0] + c * tm.zmp_mod[0] - s * tm.zmp_mod[1]
-            py = o[1] + s * tm.zmp_mod[0] + c * tm.zmp_mod[1]
+            px, py = place_on_truth_feet(tr, tm.support, tm.zmp_mod)
             e = math.hypot(tr.cop[0] - px, tr.cop[1] - py)
             mod_err.append(e)
             (mod_err_double if tm.support == "double" else mod_err_single).append(e)

@@ -131,7 +131,7 @@ def _double_support_error(kin, foot_p_double: float, seed: int = 0) -> tuple[flo
     """The first 3.2 s of the 10-step walk, in-process: the truth CoP against p^d* placed on the truth
     feet (as ``zmp_mod_rms_m``), rms over the double and the single support, m."""
     from controller.motion.pattern_io import builtin_cached
-    from liptrack.lab.truth_figures import truth_ground_frame
+    from liptrack.lab.truth_figures import place_on_truth_feet
 
     pat = builtin_cached("walk", kin)
     core, emu, _tick = _standing(kin, seed=seed)
@@ -148,10 +148,7 @@ def _double_support_error(kin, foot_p_double: float, seed: int = 0) -> tuple[flo
         L = core.stab.log
         if core.state != "walking" or tr.cop is None:
             continue
-        o, yaw = truth_ground_frame(tr, L["support"])
-        c, sn = np.cos(yaw), np.sin(yaw)
-        zx, zy = L["zmp_mod"]
-        p = (o[0] + c * zx - sn * zy, o[1] + sn * zx + c * zy)
+        p = place_on_truth_feet(tr, L["support"], L["zmp_mod"])
         err["double" if L["support"] == "double" else "single"].append(np.hypot(tr.cop[0] - p[0], tr.cop[1] - p[1]))
     return tuple(float(np.sqrt(np.mean(np.square(err[k])))) for k in ("double", "single"))
 
