@@ -614,6 +614,49 @@ def ankle_limit(direction: str, condition: str = "standing") -> float:
     return MASS * omega(Z_C) * _edge_distance(pat, k, PUSH_DIRS[direction])
 
 
+def ankle_limit_over_pattern(direction: str, condition: str = "standing") -> float:
+    """Impulse (N s) beyond which no ankle strategy survives the push on the
+    pattern's own footholds and timing (LIPM, liptrack/maths/capture.py): the
+    distance from the pattern's ZMP to the edge of the supports it stands on,
+    in the push's direction, averaged over the future with the pendulum's time
+    constant, for a push of :data:`PUSH_DURATION`. Unlike :func:`ankle_limit`
+    it counts the feet the pattern lifts and lands after the push."""
+    from controller.motion.pattern_io import builtin_cached
+    from liptrack.maths.capture import ankle_impulse_limit
+
+    kin = _kin()
+    if condition == "standing":
+        pat = builtin_cached("stand", kin, duration_s=1.0)
+        k = 0
+    else:
+        pat = builtin_cached("walk", kin, steps=WALK_STEPS)
+        k = int(round(PHASES[condition][0] / pat.dt))
+    margins = _support_margins(pat, k, PUSH_DIRS[direction])
+    return ankle_impulse_limit(margins, pat.dt, omega(Z_C), MASS, PUSH_DURATION)
+
+
+def _support_margins(pat: Any, k: int, d: tuple[float, float]) -> np.ndarray:
+    """For each sample from ``k`` on: how far (m) the ZMP could move from the
+    pattern's along ``d`` within the soles the pattern stands on then (the
+    support function of those soles' corners in ``d``, less the pattern ZMP's)."""
+    from controller.motion.pattern import SUPPORT_NAMES
+    from liptrack.maths.geometry import rectangle
+    from liptrack.maths.rotations import quat_to_matrix, yaw_of
+    from simrobot.constants import SOLE_X_RANGE, SOLE_Y_RANGE
+
+    dv = np.asarray(d, dtype=float)
+    out = np.empty(pat.n - k)
+    for j in range(k, pat.n):
+        sup = SUPPORT_NAMES[int(pat.support[j])]
+        reach = -np.inf
+        for side, p, q in (("right", pat.p_r[j], pat.quat_r[j]), ("left", pat.p_l[j], pat.quat_l[j])):
+            if sup in ("double", side):
+                corners = rectangle(p[:2], yaw_of(quat_to_matrix(q)), SOLE_X_RANGE, SOLE_Y_RANGE)
+                reach = max(reach, float((corners @ dv).max()))
+        out[j - k] = reach - float(np.asarray(pat.zmp[j][:2]) @ dv)
+    return out
+
+
 _KIN: Any = None
 
 
@@ -770,6 +813,7 @@ def push_sweep(
             on = results[f"{w}/{d}/on"]["max_impulse_ns"]
             off = results[f"{w}/{d}/off"]["max_impulse_ns"]
             lim = ankle_limit(d, w)
+            lim_p = ankle_limit_over_pattern(d, w)
             table.append(
                 {
                     "condition": w,
@@ -780,6 +824,8 @@ def push_sweep(
                     "ankle_limit_ns": lim,
                     "on_over_limit": on / lim if lim > 0 else None,
                     "off_over_limit": off / lim if lim > 0 else None,
+                    "pattern_limit_ns": lim_p,
+                    "on_over_pattern_limit": on / lim_p if lim_p > 0 else None,
                 }
             )
     plt = _plt()
@@ -788,7 +834,15 @@ def push_sweep(
     xs = np.arange(len(table))
     ax.bar(xs - 0.2, [r["stabilizer_on_ns"] for r in table], 0.4, label="stabilizer on")
     ax.bar(xs + 0.2, [r["stabilizer_off_ns"] for r in table], 0.4, label="stabilizer off")
-    ax.plot(xs, [r["ankle_limit_ns"] for r in table], "k_", ms=30, mew=2, label="LIPM ankle-strategy limit")
+    ax.plot(xs, [r["ankle_limit_ns"] for r in table], "k_", ms=30, mew=2, label="LIPM ankle limit, support at the push")
+    ax.plot(
+        xs,
+        [r["pattern_limit_ns"] for r in table],
+        "r_",
+        ms=30,
+        mew=2,
+        label="LIPM ankle limit over the pattern's supports",
+    )
     ax.set_xticks(xs, labels, fontsize=8)
     ax.set_ylabel("largest survivable impulse [N s]")
     ax.legend(fontsize=8)
@@ -923,17 +977,25 @@ def summary_markdown(figs: dict[str, Any]) -> str:
             "",
             f"Pushes of {ps['push_duration_s']} s on the pelvis, walking at the phase of each row; "
             f"bisection to {ps['resolution_ns']} N s. The LIPM ankle limit is M omega d, d from the "
-            "pattern's capture point at the push to the support polygon's edge in the push's direction.",
+            "pattern's capture point at the push to the support polygon's edge in the push's direction. "
+            "The limit over the pattern is the largest push an ankle strategy could take on the pattern's "
+            "own footholds and timing: the ZMP's room to the supports' edge, averaged over the supports of "
+            "the next tenths of a second with the pendulum's time constant (liptrack/maths/capture.py).",
             "",
-            "| condition | direction | on [N s] | off [N s] | LIPM ankle limit [N s] | on/limit |",
-            "|---|---|---|---|---|---|",
+            "| condition | direction | on [N s] | off [N s] | LIPM ankle limit [N s] | on/limit "
+            "| limit over the pattern [N s] | on/that limit |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for r in ps["table"]:
             ratio = r["on_over_limit"]
+            lim_p = r.get("pattern_limit_ns")
+            ratio_p = r.get("on_over_pattern_limit")
             L.append(
                 f"| {r['condition']} | {r['direction']} | {r['stabilizer_on_ns']:.1f} | "
                 f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | "
-                f"{'-' if ratio is None else f'{ratio:.2f}'} |"
+                f"{'-' if ratio is None else f'{ratio:.2f}'} | "
+                f"{'-' if lim_p is None else f'{lim_p:.1f}'} | "
+                f"{'-' if ratio_p is None else f'{ratio_p:.2f}'} |"
             )
         L += ["", "![](push-sweep.png)", ""]
     return "\n".join(L)

@@ -55,6 +55,8 @@ def test_summary_markdown_lists_every_experiment():
                     "stabilizer_off_ns": 10.0,
                     "ankle_limit_ns": 16.0,
                     "on_over_limit": 1.25,
+                    "pattern_limit_ns": 25.0,
+                    "on_over_pattern_limit": 0.8,
                 }
             ],
         }
@@ -63,7 +65,7 @@ def test_summary_markdown_lists_every_experiment():
     fit = fit_step_response(np.arange(800) * 0.005, syn[:, 0], syn[:, 2], -2.67, -0.34, 0.02)
     figs["step-response"] = {"k_d": -0.34, "sagittal": fit, "lateral": fit, "suggested_T_p_s": 0.1}
     md = summary_markdown(figs)
-    assert "| standing | forward | 20.0 | 10.0 | 16.0 | 1.25 |" in md and "push-sweep.png" in md
+    assert "| standing | forward | 20.0 | 10.0 | 16.0 | 1.25 | 25.0 | 0.80 |" in md and "push-sweep.png" in md
     assert "sagittal 100 ms (k_d -1.00 s)" in md and "Suggested T_p: 0.100 s" in md
 
 
