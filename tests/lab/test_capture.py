@@ -78,3 +78,13 @@ def test_the_limit_over_the_pattern_counts_the_footholds_to_come():
     # in the middle of a double support the rear foot lifts within 0.11 s:
     # backward, where only the rear heel gave the room, the limit falls
     assert ankle_limit_over_pattern("backward", "walking-double") < ankle_limit("backward", "walking-double") / g
+
+
+def test_a_zmp_that_reaches_the_edge_as_eq_22s_lag_keeps_one_over_one_plus_omega_t_p():
+    # docs/equations.md: with T_p = 50 ms the ankle strategy keeps about 85 % of the bound
+    dt = 0.001
+    t = np.arange(20000) * dt
+    for t_p in (0.02, 0.05):
+        kept = future_weighted(1.0 - np.exp(-t / t_p), dt, OMEGA)
+        assert kept == pytest.approx(1.0 / (1.0 + OMEGA * t_p), rel=0.01)
+    assert 0.84 < 1.0 / (1.0 + OMEGA * 0.05) < 0.87
