@@ -602,6 +602,12 @@ def ankle_limit(direction: str, condition: str = "standing") -> float:
     I / (M omega), so the limit is M omega d, d the distance from the
     pattern's capture point at the push to the polygon's edge in the push's
     direction (the feet the pattern stands on then)."""
+    pat, k = _pushed_pattern(condition)
+    return MASS * omega(Z_C) * _edge_distance(pat, k, PUSH_DIRS[direction])
+
+
+def _pushed_pattern(condition: str) -> tuple[Any, int]:
+    """The pattern a push sweep's condition runs, and the sample of its push."""
     from controller.motion.pattern_io import builtin_cached
 
     kin = _kin()
@@ -611,7 +617,7 @@ def ankle_limit(direction: str, condition: str = "standing") -> float:
     else:
         pat = builtin_cached("walk", kin, steps=WALK_STEPS)
         k = int(round(PHASES[condition][0] / pat.dt))
-    return MASS * omega(Z_C) * _edge_distance(pat, k, PUSH_DIRS[direction])
+    return pat, k
 
 
 def ankle_limit_over_pattern(direction: str, condition: str = "standing") -> float:
@@ -621,16 +627,9 @@ def ankle_limit_over_pattern(direction: str, condition: str = "standing") -> flo
     in the push's direction, averaged over the future with the pendulum's time
     constant, for a push of :data:`PUSH_DURATION`. Unlike :func:`ankle_limit`
     it counts the feet the pattern lifts and lands after the push."""
-    from controller.motion.pattern_io import builtin_cached
     from liptrack.maths.capture import ankle_impulse_limit
 
-    kin = _kin()
-    if condition == "standing":
-        pat = builtin_cached("stand", kin, duration_s=1.0)
-        k = 0
-    else:
-        pat = builtin_cached("walk", kin, steps=WALK_STEPS)
-        k = int(round(PHASES[condition][0] / pat.dt))
+    pat, k = _pushed_pattern(condition)
     margins = _support_margins(pat, k, PUSH_DIRS[direction])
     return ankle_impulse_limit(margins, pat.dt, omega(Z_C), MASS, PUSH_DURATION)
 
