@@ -638,22 +638,27 @@ def _support_margins(pat: Any, k: int, d: tuple[float, float]) -> np.ndarray:
     """For each sample from ``k`` on: how far (m) the ZMP could move from the
     pattern's along ``d`` within the soles the pattern stands on then (the
     support function of those soles' corners in ``d``, less the pattern ZMP's)."""
-    from controller.motion.pattern import SUPPORT_NAMES
-    from liptrack.maths.geometry import rectangle
-    from liptrack.maths.rotations import quat_to_matrix, yaw_of
-    from simrobot.constants import SOLE_X_RANGE, SOLE_Y_RANGE
-
     dv = np.asarray(d, dtype=float)
     out = np.empty(pat.n - k)
     for j in range(k, pat.n):
-        sup = SUPPORT_NAMES[int(pat.support[j])]
-        reach = -np.inf
-        for side, p, q in (("right", pat.p_r[j], pat.quat_r[j]), ("left", pat.p_l[j], pat.quat_l[j])):
-            if sup in ("double", side):
-                corners = rectangle(p[:2], yaw_of(quat_to_matrix(q)), SOLE_X_RANGE, SOLE_Y_RANGE)
-                reach = max(reach, float((corners @ dv).max()))
+        reach = float((np.asarray(_support_corners(pat, j)) @ dv).max())
         out[j - k] = reach - float(np.asarray(pat.zmp[j][:2]) @ dv)
     return out
+
+
+def _support_corners(pat: Any, j: int) -> list[tuple[float, float]]:
+    """The corners (x, y, m) of the soles the pattern stands on at sample ``j``."""
+    from controller.motion.pattern import SUPPORT_NAMES
+    from liptrack.maths.geometry import rectangle_pts
+    from liptrack.maths.rotations import quat_to_matrix, yaw_of
+    from simrobot.constants import SOLE_X_RANGE, SOLE_Y_RANGE
+
+    sup = SUPPORT_NAMES[int(pat.support[j])]
+    pts: list[tuple[float, float]] = []
+    for side, p, q in (("right", pat.p_r[j], pat.quat_r[j]), ("left", pat.p_l[j], pat.quat_l[j])):
+        if sup in ("double", side):
+            pts += rectangle_pts(p[0], p[1], yaw_of(quat_to_matrix(q)), SOLE_X_RANGE, SOLE_Y_RANGE)
+    return pts
 
 
 _KIN: Any = None
@@ -671,17 +676,9 @@ def _kin() -> Any:
 def _edge_distance(pat: Any, k: int, d: tuple[float, float]) -> float:
     """Distance (m) from the pattern's capture point at sample ``k`` to the edge
     of its support polygon along ``d`` (0 if the capture point is outside)."""
-    from controller.motion.pattern import SUPPORT_NAMES
-    from liptrack.maths.geometry import contains, convex_hull_pts, rectangle_pts
-    from liptrack.maths.rotations import quat_to_matrix, yaw_of
-    from simrobot.constants import SOLE_X_RANGE, SOLE_Y_RANGE
+    from liptrack.maths.geometry import contains, convex_hull_pts
 
-    sup = SUPPORT_NAMES[int(pat.support[k])]
-    pts: list[tuple[float, float]] = []
-    for side, p, q in (("right", pat.p_r[k], pat.quat_r[k]), ("left", pat.p_l[k], pat.quat_l[k])):
-        if sup in ("double", side):
-            pts += rectangle_pts(p[0], p[1], yaw_of(quat_to_matrix(q)), SOLE_X_RANGE, SOLE_Y_RANGE)
-    hull = np.array(convex_hull_pts(pts))
+    hull = np.array(convex_hull_pts(_support_corners(pat, k)))
     w = omega(Z_C)
     cp = np.asarray(pat.com[k][:2]) + np.asarray(pat.com_vel[k][:2]) / w
     if not contains(hull, cp):
@@ -985,16 +982,15 @@ def summary_markdown(figs: dict[str, Any]) -> str:
             "| limit over the pattern [N s] | on/that limit |",
             "|---|---|---|---|---|---|---|---|",
         ]
+
+        def num(x: float | None, spec: str) -> str:
+            return "-" if x is None else format(x, spec)
+
         for r in ps["table"]:
-            ratio = r["on_over_limit"]
-            lim_p = r.get("pattern_limit_ns")
-            ratio_p = r.get("on_over_pattern_limit")
             L.append(
                 f"| {r['condition']} | {r['direction']} | {r['stabilizer_on_ns']:.1f} | "
-                f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | "
-                f"{'-' if ratio is None else f'{ratio:.2f}'} | "
-                f"{'-' if lim_p is None else f'{lim_p:.1f}'} | "
-                f"{'-' if ratio_p is None else f'{ratio_p:.2f}'} |"
+                f"{r['stabilizer_off_ns']:.1f} | {r['ankle_limit_ns']:.1f} | {num(r['on_over_limit'], '.2f')} | "
+                f"{num(r.get('pattern_limit_ns'), '.1f')} | {num(r.get('on_over_pattern_limit'), '.2f')} |"
             )
         L += ["", "![](push-sweep.png)", ""]
     return "\n".join(L)
