@@ -273,6 +273,20 @@ def test_emulator_and_controller_on_two_hosts_through_a_router():
         assert "WALKED 2" in out, out + err[-2000:]
 
 
+def settled(read, quiet_s: float = 1.5, timeout: float = 20.0) -> int:
+    """The value of ``read()`` once it has not changed for ``quiet_s`` seconds."""
+    value, since = read(), time.monotonic()
+    t_end = since + timeout
+    while time.monotonic() < t_end:
+        time.sleep(0.05)
+        now = read()
+        if now != value:
+            value, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return value
+    raise AssertionError(f"still changing after {timeout} s: {value}")
+
+
 OWNER = """
 import sys, time
 from liptrack.config import NetworkConfig
@@ -324,16 +338,23 @@ def test_services_on_one_host_link_directly_not_through_the_meeting_point(mesh, 
                 t0 = tick()
                 time.sleep(3.0)
                 t1 = tick()
+                # freeze the loop before the owner wakes: in lockstep the robot steps
+                # only on a command, so the tick it reached while the owner was frozen
+                # stays put while the client catches up (else the resumed lockstep,
+                # hundreds of ticks a second, adds ticks made after the freeze)
+                os.kill(ctrl.pid, signal.SIGSTOP)
             finally:
                 os.kill(owner.pid, signal.SIGCONT)
-            # the client hears nothing while the owner is frozen; after, the
-            # robot's tick says what happened meanwhile. Its link to the frozen
-            # owner slows each publish (a full queue waits before it drops), so
-            # the bar is "not stalled": through the owner it would be ~0
-            t_end = time.monotonic() + 10
-            while time.monotonic() < t_end and tick() <= t1:
-                time.sleep(0.05)
-            gained = tick() - t0
+            # the client hears nothing while the owner is frozen; after, the robot's
+            # tick says what happened meanwhile (it republishes its latest sensors every
+            # republish_s). Its link to the frozen owner slows each publish (a full
+            # queue waits before it drops), so the bar is "not stalled": through the
+            # owner it would be ~0
+            try:
+                reached = settled(lambda: max((m.tick for m in sensors.snapshot()), default=-1))
+            finally:
+                os.kill(ctrl.pid, signal.SIGCONT)
+            gained = reached - t0
             assert t1 == t0, "the pure client heard the robot while the meeting point was frozen"
             if mesh:
                 assert gained > 100, f"only {gained} ticks in 3 s with the meeting point frozen"
