@@ -119,11 +119,12 @@ class Emulator:
         self.s_torque = {s: sensor_slice(C.TORQUE_SENSORS[s]) for s in C.SIDES}
         self.pelvis = m.body(C.ROOT_BODY).id
         self.ground_geoms = frozenset(int(g) for g in np.flatnonzero(m.geom_bodyid == 0))
-        self.sole_geom = {s: m.geom(C.SOLE_GEOMS[s]).id for s in C.SIDES}
         self.sole_site = {s: m.site(C.SOLE_SITES[s]).id for s in C.SIDES}
         self.key_stand = m.key(C.STAND_KEYFRAME).id
         self._cf = np.zeros(6)
-        self._side_of_sole = {g: s for s, g in self.sole_geom.items()}
+        # the sole meets the ground through the geoms of its body (a grid of spheres)
+        sole_body = {m.body(C.SOLE_BODIES[s]).id: s for s in C.SIDES}
+        self._side_of_sole = {g: sole_body[int(b)] for g, b in enumerate(m.geom_bodyid) if int(b) in sole_body}
         self.tau_max = m.actuator_forcerange[self.act, 1].copy()
         self.omega0 = P.no_load_speeds(names, self.cfg.realistic.actuators)
         # the per-substep paths index with slices where the indices run on

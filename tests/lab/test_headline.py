@@ -73,13 +73,15 @@ def test_pavement_pattern_on_a_slope():
 
 
 def test_pavement_pattern_beyond_the_papers_ground():
-    """Issue 19: the flat pavement pattern walked up a 5 degree slope and over
-    +-2 cm paving tiles (tuning seed 3, both runs at once). Up 5 degrees this
-    needs the ground-inclination estimate (`slope_t`,
-    controller/estimation/ground_slope.py): with `--set slope_t=0` this run
-    falls at 10.5 s, after 7 steps (measured; on seeds 0-4, 1 of 5 walked
-    without the estimate and 3 of 5 with it)."""
-    grounds = ("slope:5", "rough:0.02:3")
+    """Issue 19: the flat pavement pattern walked up and down a 5 degree slope
+    and over +-2 cm paving tiles (tuning seed 3, the runs at once). Down 5
+    degrees needs soles that meet a crease as soles do (the model's rails,
+    simrobot/models/hrp4c_like/generate.py): with the box sole it had, the
+    robot walked 0 of 5 on seeds 0-4 in-process. Up 5 degrees the
+    ground-inclination estimate (`slope_t`, controller/estimation/ground_slope.py)
+    carries most seeds: on seeds 0-4 in-process 5 walk with it and 2 without
+    (this seed walks either way)."""
+    grounds = ("slope:5", "slope:-5", "rough:0.02:3")
     results = run_together([["--scenario", "pavement", "--terrain", t, "--seed", "3"] for t in grounds])
     for terrain, d in zip(grounds, results):
         assert d["terrain"] == terrain, d

@@ -181,3 +181,43 @@ def test_cross_slope_rolls_the_standing_feet_its_way(deg):
         assert math.copysign(1.0, roll) == math.copysign(1.0, deg) and abs(roll) > 1.0, roll
     # and the left sole stands higher than the right on a slope rising to the left
     assert (tr.sole_pos_l[2] - tr.sole_pos_r[2]) * deg > 0
+
+
+@pytest.mark.parametrize("deg", [-5.0, -2.0])
+def test_a_sole_across_a_crease_rests_on_it_without_sinking_in(deg):
+    """The realistic robot (its default model mismatch leans it forward) stands,
+    its servos holding the stand posture, with a convex crease (a slope going
+    down from its start) 4-5 cm ahead of its ankles, under the front of its
+    soles: it stays up, no contact is more than 1 mm deep, and no sole corner is
+    more than 1 mm below the ground there. (The box sole this model had failed
+    this: 7.1 mm deep at 5 degrees, 9.1 mm at 2, MuJoCo's box-box collider
+    giving it the crease's edge contacts and none under the heel.)"""
+    from dataclasses import replace
+
+    from liptrack.config import SimConfig
+    from simrobot import constants as C
+    from simrobot.emulator import Emulator
+
+    t = parse_terrain(f"slope:{deg}")
+    for start in (0.04, 0.05):
+        cfg = SimConfig(terrain=f"slope:{deg}", slope_start_m=start)  # the realistic plant
+        emu = Emulator(replace(cfg, noise=cfg.noise.scaled(0.0)))
+        m, d = emu.model, emu.data
+        q = np.array(emu.sensors().q)
+        deepest = lowest = 0.0
+        for i in range(400):
+            emu.set_command(q)
+            emu.step()
+            if i < 100:
+                continue
+            deepest = min([deepest] + [c.dist for c in d.contact[: d.ncon]])
+            for side in C.SIDES:
+                g = m.geom(C.SOLE_GEOMS[side]).id
+                R, p, h = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g]
+                for sx in (-1, 1):
+                    for sy in (-1, 1):
+                        corner = p + R @ np.array([sx * h[0], sy * h[1], -h[2]])
+                        lowest = min(lowest, corner[2] - height_at(t, corner[0], corner[1], start))
+        assert d.qpos[2] > 0.85, (start, d.qpos[2])
+        assert deepest > -0.001, (start, deepest)
+        assert lowest > -0.001, (start, lowest)

@@ -42,6 +42,15 @@ FOREARM = 0.23
 BUSH_STIFFNESS = 3000.0
 BUSH_DAMPING = 40.0
 SOLE_SOLREF = "0.015 1"  # rubber sole: MuJoCo soft contact time constant (s) and damping ratio
+# The sole touches the ground through two rails, capsules along its two long
+# edges whose ends are its corners: on flat ground they touch it at the same
+# four corners as a box, and a crease across the foot meets them where it
+# crosses them. A box sole did not: standing with a convex crease (a slope
+# going down, a tile's edge) under its front, MuJoCo's box-box collider gave it
+# the crease's edge contacts and none under the heel, and it sank 5-11 mm into
+# that edge (15 mm walking) while its heel went through the ground. What the
+# rails miss: an edge running along the foot between them (the sole bridges it).
+SOLE_RAIL_RADIUS = 0.005
 
 # ---- Walking posture of the stand keyframe ---------------------------------
 STAND_KNEE = 0.62  # rad of knee flexion, chosen so that the CoM is at z_c ~ 0.87 m
@@ -220,11 +229,19 @@ def leg(x: Xml, side: str) -> None:
     zb = -FT_ABOVE_SOLE  # sole bottom in this body's frame
     x.add(f'<site name="{s}_ft" pos="0 0 0" size="0.01" rgba="1 0.5 0 1"/>')
     x.add(f'<site name="{s}_sole" pos="0 0 {zb:.4f}" size="0.01" rgba="0 1 0 1"/>')
+    # the sole's outline (no collision: the ground meets the rails below)
     x.add(
-        f'<geom name="{s}_sole_geom" class="sole" type="box" '
+        f'<geom name="{s}_sole_geom" class="sole" type="box" contype="0" conaffinity="0" '
         f'pos="{SOLE_X_OFFSET} 0 {zb + SOLE_THICKNESS / 2:.4f}" '
         f'size="{SOLE_LENGTH / 2} {SOLE_WIDTH / 2} {SOLE_THICKNESS / 2}"/>'
     )
+    r = SOLE_RAIL_RADIUS
+    x0, x1 = SOLE_X_OFFSET - SOLE_LENGTH / 2, SOLE_X_OFFSET + SOLE_LENGTH / 2
+    for j, y in enumerate((-SOLE_WIDTH / 2, SOLE_WIDTH / 2)):
+        x.add(
+            f'<geom name="{s}_sole_rail_{j}" class="sole" type="capsule" size="{r}" '
+            f'fromto="{x0:.4f} {y:.4f} {zb + r:.4f} {x1:.4f} {y:.4f} {zb + r:.4f}"/>'
+        )
     x.add(
         f'<geom class="visual" type="box" pos="{SOLE_X_OFFSET} 0 {zb + 0.025:.4f}" '
         f'size="{SOLE_LENGTH / 2 - 0.005} {SOLE_WIDTH / 2 - 0.005} 0.015" rgba="0.2 0.2 0.22 1"/>'

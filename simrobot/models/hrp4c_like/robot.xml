@@ -52,7 +52,9 @@
                     <joint name="r_bush_roll" axis="1 0 0" range="-0.15 0.15" stiffness="3000.0" damping="40.0" armature="0.002"/>
                     <site name="r_ft" pos="0 0 0" size="0.01" rgba="1 0.5 0 1"/>
                     <site name="r_sole" pos="0 0 -0.0400" size="0.01" rgba="0 1 0 1"/>
-                    <geom name="r_sole_geom" class="sole" type="box" pos="0.02 0 -0.0300" size="0.11 0.055 0.01"/>
+                    <geom name="r_sole_geom" class="sole" type="box" contype="0" conaffinity="0" pos="0.02 0 -0.0300" size="0.11 0.055 0.01"/>
+                    <geom name="r_sole_rail_0" class="sole" type="capsule" size="0.005" fromto="-0.0900 -0.0550 -0.0350 0.1300 -0.0550 -0.0350"/>
+                    <geom name="r_sole_rail_1" class="sole" type="capsule" size="0.005" fromto="-0.0900 0.0550 -0.0350 0.1300 0.0550 -0.0350"/>
                     <geom class="visual" type="box" pos="0.02 0 -0.0150" size="0.105 0.05 0.015" rgba="0.2 0.2 0.22 1"/>
                   </body>
                 </body>
@@ -91,7 +93,9 @@
                     <joint name="l_bush_roll" axis="1 0 0" range="-0.15 0.15" stiffness="3000.0" damping="40.0" armature="0.002"/>
                     <site name="l_ft" pos="0 0 0" size="0.01" rgba="1 0.5 0 1"/>
                     <site name="l_sole" pos="0 0 -0.0400" size="0.01" rgba="0 1 0 1"/>
-                    <geom name="l_sole_geom" class="sole" type="box" pos="0.02 0 -0.0300" size="0.11 0.055 0.01"/>
+                    <geom name="l_sole_geom" class="sole" type="box" contype="0" conaffinity="0" pos="0.02 0 -0.0300" size="0.11 0.055 0.01"/>
+                    <geom name="l_sole_rail_0" class="sole" type="capsule" size="0.005" fromto="-0.0900 -0.0550 -0.0350 0.1300 -0.0550 -0.0350"/>
+                    <geom name="l_sole_rail_1" class="sole" type="capsule" size="0.005" fromto="-0.0900 0.0550 -0.0350 0.1300 0.0550 -0.0350"/>
                     <geom class="visual" type="box" pos="0.02 0 -0.0150" size="0.105 0.05 0.015" rgba="0.2 0.2 0.22 1"/>
                   </body>
                 </body>
