@@ -122,7 +122,7 @@ class Emulator:
         self.sole_site = {s: m.site(C.SOLE_SITES[s]).id for s in C.SIDES}
         self.key_stand = m.key(C.STAND_KEYFRAME).id
         self._cf = np.zeros(6)
-        # the sole meets the ground through the geoms of its body (a grid of spheres)
+        # a sole meets the ground through the geoms of its body (its two rails)
         sole_body = {m.body(C.SOLE_BODIES[s]).id: s for s in C.SIDES}
         self._side_of_sole = {g: sole_body[int(b)] for g, b in enumerate(m.geom_bodyid) if int(b) in sole_body}
         self.tau_max = m.actuator_forcerange[self.act, 1].copy()
