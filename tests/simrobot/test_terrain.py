@@ -185,13 +185,14 @@ def test_cross_slope_rolls_the_standing_feet_its_way(deg):
 
 @pytest.mark.parametrize("deg", [-5.0, -2.0])
 def test_a_sole_across_a_crease_rests_on_it_without_sinking_in(deg):
-    """The realistic robot (its default model mismatch leans it forward) stands,
-    its servos holding the stand posture, with a convex crease (a slope going
-    down from its start) 4-5 cm ahead of its ankles, under the front of its
-    soles: it stays up, no contact is more than 1 mm deep, and no sole corner is
-    more than 1 mm below the ground there. (The box sole this model had failed
-    this: 7.1 mm deep at 5 degrees, 9.1 mm at 2, MuJoCo's box-box collider
-    giving it the crease's edge contacts and none under the heel.)"""
+    """The realistic robot stands, its servos holding the stand posture, with a
+    convex crease (a slope going down from its start) 4-5 cm ahead of its
+    ankles, under the front of its soles: it stays up, no contact is more than
+    1 mm deep, and no sole corner is more than 1 mm below the ground there.
+    (The box sole this model had failed this: 7.1 mm deep at 5 degrees, 9.1 mm
+    at 2, MuJoCo's box-box collider giving it the crease's edge contacts and
+    none under the heel. On the ideal plant, whose body is the nominal one, the
+    box passed, so the test stands the realistic robot.)"""
     from dataclasses import replace
 
     from liptrack.config import SimConfig
