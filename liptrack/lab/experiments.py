@@ -648,16 +648,15 @@ def _support_margins(pat: Any, k: int, d: tuple[float, float]) -> np.ndarray:
 
 def _support_corners(pat: Any, j: int) -> list[tuple[float, float]]:
     """The corners (x, y, m) of the soles the pattern stands on at sample ``j``."""
-    from controller.motion.pattern import SUPPORT_NAMES
     from liptrack.maths.geometry import rectangle_pts
-    from liptrack.maths.rotations import quat_to_matrix, yaw_of
+    from liptrack.maths.rotations import yaw_of
     from simrobot.constants import SOLE_X_RANGE, SOLE_Y_RANGE
 
-    sup = SUPPORT_NAMES[int(pat.support[j])]
+    sup = pat.support_name(j)
     pts: list[tuple[float, float]] = []
-    for side, p, q in (("right", pat.p_r[j], pat.quat_r[j]), ("left", pat.p_l[j], pat.quat_l[j])):
+    for side, key, p in (("right", "r", pat.p_r[j]), ("left", "l", pat.p_l[j])):
         if sup in ("double", side):
-            pts += rectangle_pts(p[0], p[1], yaw_of(quat_to_matrix(q)), SOLE_X_RANGE, SOLE_Y_RANGE)
+            pts += rectangle_pts(p[0], p[1], yaw_of(pat.rotations(key)[j]), SOLE_X_RANGE, SOLE_Y_RANGE)
     return pts
 
 

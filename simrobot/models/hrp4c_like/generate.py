@@ -47,8 +47,8 @@ SOLE_SOLREF = "0.015 1"  # rubber sole: MuJoCo soft contact time constant (s) an
 # four corners as a box, and a crease across the foot meets them where it
 # crosses them. A box sole did not: standing with a convex crease (a slope
 # going down, a tile's edge) under its front, MuJoCo's box-box collider gave it
-# the crease's edge contacts and none under the heel, and it sank 5-11 mm into
-# that edge (15 mm walking) while its heel went through the ground. What the
+# the crease's edge contacts and none under the heel, and it sank 7-9 mm into
+# that edge (tests/simrobot/test_terrain.py; 15 mm walking). What the
 # rails miss: an edge running along the foot between them (the sole bridges it).
 SOLE_RAIL_RADIUS = 0.005
 
