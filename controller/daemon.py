@@ -49,7 +49,7 @@ from liptrack.maths.rotations import mean_yaw, yaw_of
 from liptrack.memstats import process_memory
 from liptrack.net import Fifo, Latest, open_session
 from liptrack.params import ParamError, ParamSet, describe, get_params
-from liptrack.realtime import GcPause, normal_thread, tick_thread
+from liptrack.realtime import GcPause, io_priority, io_threads, normal_thread, tick_thread
 
 log = logging.getLogger("controller")
 
@@ -656,9 +656,17 @@ class ControllerService:
                 gcp.close()
 
     def _loop(self, stop: threading.Event, core: Core, dt: float, realtime: bool, gcp: GcPause | None) -> None:
+        io_prio = io_priority(self.c.rt_priority) if realtime else 0
+        last_raise = time.monotonic()
         while not stop.is_set():
             if gcp is not None:
                 gcp.idle()
+            if io_prio and time.monotonic() - last_raise > 2.0:
+                # Zenoh starts threads as links come and go (the acceptor's once
+                # this process takes the meeting endpoint over): give them the
+                # I/O priority too; between ticks, as the emulator does
+                io_threads(io_prio)
+                last_raise = time.monotonic()
             if not self.sensor_in.pending():
                 self.wake.wait(timeout=0.01)
                 self.wake.clear()

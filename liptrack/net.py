@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -135,23 +137,35 @@ class Fifo:
 
 
 class Latest:
-    """A subscriber callback that keeps only the latest sample's payload bytes,
-    and wakes a waiter. The callback does nothing else (loop-shape rule)."""
+    """A subscriber callback that keeps only the latest sample's payload bytes
+    (and when it came), and wakes a waiter. The callback does nothing else
+    (loop-shape rule). A lock keeps a payload that comes while another is taken
+    from being cleared with it."""
 
     def __init__(self, wake: Callable[[], None] | None = None) -> None:
         self.payload: bytes | None = None
+        self.arrived = 0.0
+        """``time.perf_counter()`` when the held payload came, s."""
         self.count = 0
         self._wake = wake
+        self._lock = threading.Lock()
 
     def __call__(self, sample: zenoh.Sample) -> None:
-        self.payload = sample.payload.to_bytes()
-        self.count += 1
+        p = sample.payload.to_bytes()
+        with self._lock:
+            self.payload, self.arrived = p, time.perf_counter()
+            self.count += 1
         if self._wake is not None:
             self._wake()
 
     def take(self) -> bytes | None:
-        p, self.payload = self.payload, None
-        return p
+        return self.take_stamped()[0]
+
+    def take_stamped(self) -> tuple[bytes | None, float]:
+        """The held payload (or None) and when it came (``time.perf_counter()``, s)."""
+        with self._lock:
+            p, t, self.payload = self.payload, self.arrived, None
+        return p, t
 
     def pending(self) -> bool:
         return self.payload is not None

@@ -111,9 +111,14 @@ def _tick_thread(priority: int = 0, cpu: int | None = None, lock_memory: bool = 
     return rep
 
 
-ZENOH_THREADS = ("net-", "app-", "rx-", "tx-")
-"""Name prefixes of the threads of Zenoh's runtimes that receive and deliver
-messages."""
+ZENOH_THREADS = ("net-", "app-", "rx-", "tx-", "acc-")
+"""Name prefixes of the threads of Zenoh's runtimes (zenoh 1.x: application,
+network, transmit, receive, acceptor), all of which carry messages. The
+acceptor's ("acc-") reads the links the process *accepted*: on the meeting
+point (the emulator) every command from the controller went through it. Left at
+SCHED_OTHER, a busy browser (Chromium's GPU process runs at nice -8) delayed
+it by up to 78 ms: 3-11 % of the commands late with the dashboard open, none
+once it was raised (``liptrack bench``, 2026-12-20)."""
 
 CALLBACK_THREADS = "pyo3-closure"
 """In the Python name of the threads zenoh-python runs the subscriber and

@@ -257,6 +257,14 @@ class SimStatus(Struct, kw_only=True, forbid_unknown_fields=True):
     late_applied: int = 0
     """Realtime: commands that arrived after their tick's cutoff and were
     applied at the next tick (a servo keeps the newest reference it has)."""
+    publish_lag_hist: list[int] = []
+    """Realtime: how late each tick's sensors were published after the tick's
+    absolute deadline, counted in the bins of
+    :data:`liptrack.maths.timing_hist.EDGES_MS` since the emulator started
+    (the tick's own jitter, as the robot sees it)."""
+    command_latency_hist: list[int] = []
+    """Realtime: from a tick's sensors published to the command answering them
+    received, in the same bins (late commands included; lost ones not)."""
 
 
 class Event(Struct, kw_only=True, forbid_unknown_fields=True):

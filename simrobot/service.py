@@ -28,10 +28,12 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from liptrack import wire
 from liptrack.config import Config
+from liptrack.maths.timing_hist import TimingHist
 from liptrack.net import Fifo, Latest, open_session
 from liptrack.terrain_spec import parse_terrain
 from simrobot.emulator import Emulator, PhysicsError, plant_delay_ticks
@@ -99,6 +101,13 @@ class SimService:
         self.overruns = 0
         """Realtime: deadlines missed because a tick overran its period."""
         self.realtime_report: Any = None
+        self.publish_lag = TimingHist()
+        """Realtime: each tick's sensors published after its deadline, s."""
+        self.command_latency = TimingHist()
+        """Realtime: a tick's sensors published to its command received, s."""
+        self._pub_at = np.zeros(8)
+        """Realtime: when the sensors of tick ``k`` were published (slot ``k % 8``), s."""
+        self._pub_tick = np.full(8, -1, dtype=np.int64)
         self._truth_bytes = b""
         self.state = "waiting"
         self.last_cmd_wall = time.monotonic()
@@ -150,6 +159,8 @@ class SimService:
             ticks_without_command=max(0, self.ticks_total - self.commands_applied - self.lead_ticks),
             overruns=self.overruns,
             late_applied=self.late_applied,
+            publish_lag_hist=self.publish_lag.snapshot() if self.scfg.mode == "realtime" else [],
+            command_latency_hist=self.command_latency.snapshot() if self.scfg.mode == "realtime" else [],
         )
 
     def event(self, kind: str, message: str, **data: object) -> None:
@@ -197,7 +208,10 @@ class SimService:
         e = self.emu
         need = max(e.tick - e.lead, 0)
         while True:
-            p = self.cmd_in.take()
+            if isinstance(self.cmd_in, Latest):
+                p, arrived = self.cmd_in.take_stamped()
+            else:
+                p, arrived = self.cmd_in.take(), 0.0
             if p is None:
                 if self._early is None or self._early.tick > need:
                     return None
@@ -209,6 +223,9 @@ class SimService:
                     self.bad += 1
                     log.debug("bad command: %s", ex)
                     continue
+                slot = cmd.tick % 8
+                if arrived and cmd.reset_count == e.reset_count and self._pub_tick[slot] == cmd.tick:
+                    self.command_latency.add(arrived - self._pub_at[slot])
             if cmd.reset_count != e.reset_count or cmd.tick < need:
                 late = cmd.reset_count == e.reset_count and self.applied_tick < cmd.tick
                 if late and isinstance(self.cmd_in, Latest):
@@ -388,7 +405,12 @@ class SimService:
         self._prepare_sensors()
         try:
             while not stop.is_set():
+                t_pub = time.perf_counter()
                 self._publish_prepared()
+                self.publish_lag.add(t_pub - deadline)
+                slot = self.emu.tick % 8
+                self._pub_at[slot] = t_pub
+                self._pub_tick[slot] = self.emu.tick
                 self.maybe_status()
                 next_deadline = deadline + dt
                 cutoff = next_deadline - min(0.8 * dt, 1.5 * budget + 0.0003)

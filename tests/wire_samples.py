@@ -58,6 +58,8 @@ def sample(t: type) -> msgspec.Struct:
             sensors_sent=12,
             commands_applied=10,
             ticks_without_command=1,
+            publish_lag_hist=[3, 1, 0],
+            command_latency_hist=[0, 2, 1],
             overruns=0,
         )
     if t is wire.Event:

@@ -8,8 +8,10 @@ Figures (name, value, unit):
 * the closed loop in lockstep over Zenoh: ticks per second, realtime factor, and
   its ratio to MuJoCo stepping alone;
 * realtime: tick period jitter and sensor-to-command latency at a subscriber,
-  late ticks, over a configurable time; then the same with the recorder and the
-  dashboard running.
+  and as the emulator itself measured them (``emu_publish_lag``: its sensors
+  published after each tick's deadline; ``emu_command_latency``: sensors out to
+  command in), late ticks, over a configurable time; then the same with the
+  recorder and the dashboard running.
 
 Benchmarks never fail on timing; they report.
 """
@@ -30,6 +32,8 @@ import numpy as np
 from liptrack import wire
 from liptrack.config import Config
 from liptrack.hoststats import HostMeter
+from liptrack.maths import timing_hist
+from liptrack.realtime import io_priority, io_threads
 
 LAYERS = ("t_estimation", "t_kinematics", "t_com_zmp", "t_posture_force", "t_ik", "t_total")
 
@@ -247,6 +251,11 @@ def realtime_run(
             if with_browser:
                 browser = _Browser(f"http://127.0.0.1:{port}")
             time.sleep(3.0)  # calibration and ramp
+            # the observer is an instrument: at SCHED_OTHER beside a browser it
+            # measured its own delays (jitter p99 16 ms where the emulator's
+            # own publish lag was under 1 ms); its Zenoh and callback threads
+            # get the services' I/O priority (where permitted), as the soak's
+            io_threads(io_priority(Config().sim.rt_priority))
             with lock:
                 sens_t.clear()
                 cmd_t.clear()
@@ -281,10 +290,24 @@ def realtime_run(
         "late_applied": _diff(st0, st1, "late_applied"),
         "sensors_sent": _diff(st0, st1, "sensors_sent"),
         "overruns": _diff(st0, st1, "overruns"),
+        **_emulator_timing(st0, st1),
         "recorder": with_recorder,
         "dashboard": with_dashboard,
         "browser": with_browser,
     }
+
+
+def _emulator_timing(st0: Any, st1: Any) -> dict[str, float | int]:
+    """The tick's timing as the emulator measured it over the run: how late
+    each tick's sensors were published after its deadline, and how long their
+    command took to come back (p50/p99/p99.9, ms, to a bin's upper edge)."""
+    out: dict[str, float | int] = {}
+    for name, field in (("emu_publish_lag", "publish_lag_hist"), ("emu_command_latency", "command_latency_hist")):
+        counts = timing_hist.window(getattr(st0, field, None), getattr(st1, field, None))
+        for q, tag in ((50, "p50"), (99, "p99"), (99.9, "p999")):
+            out[f"{name}_{tag}_ms"] = timing_hist.percentile_ms(counts, q)
+        out[f"{name}_count"] = int(counts.sum()) if counts is not None else 0
+    return out
 
 
 def _diff(a: Any, b: Any, name: str) -> int | None:

@@ -24,6 +24,18 @@ def test_latest_keeps_only_the_newest_and_wakes():
     assert s.take() == b"b" and s.take() is None and not s.pending()
 
 
+def test_latest_says_when_the_payload_it_holds_came(monkeypatch):
+    import liptrack.net as net
+
+    clock = iter([10.0, 11.0])
+    monkeypatch.setattr(net.time, "perf_counter", lambda: next(clock))
+    s = Latest()
+    s(sample(b"a"))
+    s(sample(b"b"))
+    assert s.take_stamped() == (b"b", 11.0)
+    assert s.take_stamped()[0] is None
+
+
 def test_fifo_gives_every_payload_in_order_and_bounds_its_queue():
     woken = []
     s = Fifo(lambda: woken.append(1), maxlen=3)

@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import pytest
 from helpers import Collector, Net, client, require, services, spawn
@@ -122,3 +123,52 @@ def test_io_threads_raise_the_zenoh_callback_threads():
             assert os.sched_getparam(t.native_id).sched_priority == 7
         assert any("callback" in g for g in rep.granted), rep
         sub.undeclare()
+
+
+def _zenoh_threads() -> dict[int, str]:
+    """This process's threads whose OS name is one of Zenoh's runtimes'."""
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue
+        if name.split("-")[0] in ("app", "acc", "net", "rx", "tx"):
+            out[int(tid)] = name
+    return out
+
+
+@pytest.mark.skipif(not _may_use_fifo(), reason="SCHED_FIFO not permitted here (the fallback is tested above)")
+def test_io_threads_raise_every_zenoh_runtime_thread_with_the_acceptors():
+    """Every thread of Zenoh's runtimes gets the I/O priority, the acceptor's
+    too: on the process that owns the meeting endpoint it reads the links it
+    accepted (every command, on the emulator), and at SCHED_OTHER a browser
+    delayed commands by tens of ms."""
+    from liptrack.config import NetworkConfig
+    from liptrack.net import Latest, open_session
+
+    net = Net()
+    switch = sys.getswitchinterval()
+    cfg = NetworkConfig(robot=net.robot, endpoint=net.endpoint)
+    with open_session(cfg) as owner, open_session(cfg, listen=False) as client:
+        got = Latest()
+        sub = owner.declare_subscriber(net.keys.command, got)
+        pub = client.declare_publisher(net.keys.command)
+        deadline = time.monotonic() + 10.0
+        while got.count == 0 and time.monotonic() < deadline:  # the accepted link carries it
+            pub.put(b"x")
+            time.sleep(0.05)
+        assert got.count > 0
+        threads = _zenoh_threads()
+        assert any(n.startswith("acc-") for n in threads.values()), threads
+        realtime.io_threads(7)
+        sys.setswitchinterval(switch)
+        for tid, name in threads.items():
+            try:
+                policy, prio = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+            except OSError:  # ended meanwhile
+                continue
+            assert (policy, prio) == (os.SCHED_FIFO, 7), name
+        sub.undeclare()
+        pub.undeclare()

@@ -110,6 +110,9 @@ def test_bench_short_is_well_formed():
             "late_ticks",
             "late_applied",
             "ticks_without_command",
+            "emu_publish_lag_p99_ms",
+            "emu_command_latency_p50_ms",
+            "emu_command_latency_p99_ms",
         ],
         "realtime_with_recorder_dashboard": ["jitter_p99_ms", "late_ticks", "ticks_without_command"],
         "zenoh_floor": ["round_trip_p50_ms", "round_trip_p99_ms"],
@@ -118,6 +121,11 @@ def test_bench_short_is_well_formed():
             v = b[section][k]
             assert isinstance(v, int | float) and np.isfinite(v), (section, k, v)
     assert b["lockstep"]["ok"] is True and b["lockstep_with_recorder"]["ok"] is True
+    # the emulator timed every tick it published, and every command it got back
+    rt = b["realtime"]
+    assert rt["emu_publish_lag_count"] == rt["sensors_sent"] > 0, rt
+    got = rt["emu_command_latency_count"]
+    assert rt["commands_applied"] - 2 <= got <= rt["commands_applied"] + rt["late_applied"] + 2, rt
     # each figure carries the machine's CPU over its run (Linux: /proc/stat)
     for section in ("controller_compute", "emulator", "lockstep", "realtime", "zenoh_floor"):
         f = [b[section][f"host_{k}_frac"] for k in ("busy", "idle", "steal")]
