@@ -102,6 +102,8 @@ class Core:
         """The sensor tick at which the current pattern's sample 0 is played."""
         self.calibrated = False
         self.stand_ref: Reference | None = None
+        self._post: tuple[str, int] | None = None
+        """What :meth:`finish_step` has left to do of the last tick (None: nothing)."""
         self.queued: Future | tuple[str, Pattern] | None = None
         self.queued_name: str | None = None
         self.stop_requested = False
@@ -232,7 +234,20 @@ class Core:
 
     # ----------------------------------------------------------------- tick
     def step(self, s: wire.Sensors) -> np.ndarray:
-        """One tick for a new sensor message (already validated, tick fresh)."""
+        """One tick for a new sensor message (already validated, tick fresh):
+        :meth:`step_command`, then :meth:`finish_step`."""
+        cmd = self.step_command(s)
+        self.finish_step()
+        return cmd
+
+    def step_command(self, s: wire.Sensors) -> np.ndarray:
+        """The part of a tick the command needs: returns the joint references.
+        What only follows from it (the log, the fall check, a pattern's start
+        or end) is left to :meth:`finish_step`, so a service sends the command
+        first; a pending finish is done here if it was not called."""
+        if self._post is not None:
+            self.finish_step()
+        self._post = ("", -1)
         c = self.cfg.controller
         tick = s.tick
         q = np.asarray(s.q)
@@ -276,7 +291,9 @@ class Core:
                 r = min(1.0, (elapsed - n_cal + 1) / n_ramp)
                 r = r * r * (3 - 2 * r)
                 ref.joints = (1 - r) * self.q_hold + r * self.stand.joints[0]
-            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False, elapsed_ticks=ticks_since)
+            cmd = self.stab.cycle(
+                q, gyro, accel, ft_r, ft_l, ref, feedback=False, elapsed_ticks=ticks_since, finish=False
+            )
             if elapsed >= n_cal + n_ramp:
                 self.stand_ref = self.ref_of(self.stand, 0, standing=True)
                 self.world_from_pattern = np.zeros(3)
@@ -285,15 +302,12 @@ class Core:
         if st == "fallen":
             cmd = self.last_cmd if self.last_cmd is not None else q.copy()
             ref = self.stand_ref or self.ref_of(self.stand, 0, standing=True)
-            self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False, elapsed_ticks=ticks_since)
+            self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, feedback=False, elapsed_ticks=ticks_since, finish=False)
             return self._out(cmd)
         if st == "standing":
             assert self.stand_ref is not None
-            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, self.stand_ref, elapsed_ticks=ticks_since)
-            self._check_fall(tick)
-            settled = (tick - self.state_t0) * self.dt >= c.settle_s
-            if self.state == "standing" and settled:
-                self._maybe_start(tick)
+            cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, self.stand_ref, elapsed_ticks=ticks_since, finish=False)
+            self._post = ("standing", tick)
             return self._out(cmd)
         # walking
         assert self.pattern is not None
@@ -302,26 +316,45 @@ class Core:
         # missed (realtime) skips its sample instead of slowing the walk down
         self.k = min(max(tick - self.k0_tick, 0), p.n - 1)
         ref = self.ref_of(p, self.k)
-        cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, elapsed_ticks=ticks_since)
-        self._check_fall(tick)
-        if self.state == "walking":
-            end = self.k >= p.n - 1
-            stop_here = (
-                self.stop_requested
-                and int(p.support[self.k]) == 0
-                and (self.k + 1 < p.n and int(p.support[self.k + 1]) == 0)
-            )
-            if end or stop_here:
-                self.stand_ref = self.ref_of(p, self.k, standing=True)
-                self.event(
-                    "pattern_end",
-                    f"{p.name} {'stopped' if stop_here and not end else 'done'} at t = {p.t[self.k]:.2f} s",
-                    pattern=p.name,
-                    steps=p.steps_completed(self.k),
-                )
-                self.stop_requested = False
-                self.set_state("standing", tick)
+        cmd = self.stab.cycle(q, gyro, accel, ft_r, ft_l, ref, elapsed_ticks=ticks_since, finish=False)
+        self._post = ("walking", tick)
         return self._out(cmd)
+
+    def finish_step(self) -> None:
+        """The rest of the tick :meth:`step_command` began: the stabilizer's
+        log, then the fall check and the pattern's start or end, in that
+        order (as one step did them)."""
+        post, self._post = self._post, None
+        self.stab.finish_log()
+        if post is None:
+            return
+        kind, tick = post
+        if kind == "standing":
+            self._check_fall(tick)
+            settled = (tick - self.state_t0) * self.dt >= self.cfg.controller.settle_s
+            if self.state == "standing" and settled:
+                self._maybe_start(tick)
+        elif kind == "walking":
+            assert self.pattern is not None
+            p = self.pattern
+            self._check_fall(tick)
+            if self.state == "walking":
+                end = self.k >= p.n - 1
+                stop_here = (
+                    self.stop_requested
+                    and int(p.support[self.k]) == 0
+                    and (self.k + 1 < p.n and int(p.support[self.k + 1]) == 0)
+                )
+                if end or stop_here:
+                    self.stand_ref = self.ref_of(p, self.k, standing=True)
+                    self.event(
+                        "pattern_end",
+                        f"{p.name} {'stopped' if stop_here and not end else 'done'} at t = {p.t[self.k]:.2f} s",
+                        pattern=p.name,
+                        steps=p.steps_completed(self.k),
+                    )
+                    self.stop_requested = False
+                    self.set_state("standing", tick)
 
     def _maybe_start(self, tick: int) -> None:
         if self.queued is None and self.cfg.controller.autostart and not self.autostarted:
@@ -723,7 +756,7 @@ class ControllerService:
                 core.set_state(getattr(self, "prev_state", "standing"), s.tick, None)
             core.last_tick = s.tick
             t0 = time.perf_counter()
-            cmd = core.step(s)
+            cmd = core.step_command(s)
             compute = time.perf_counter() - t0
             q_ref = cmd.tolist()
             if skipped > 0 and not realtime:
@@ -741,6 +774,9 @@ class ControllerService:
             latency = time.perf_counter() - t_arrival
             if realtime and latency > dt:
                 self.counters["late_ticks"] += 1
+            # the command is out: the rest of the tick (log, fall check, a
+            # pattern's start or end) before the telemetry that reports it
+            core.finish_step()
             if self.c.telemetry and "zmp_ref" in core.stab.log:
                 # after the command: off the tick's critical path, and in this
                 # thread, so no other Python thread competes for the GIL during

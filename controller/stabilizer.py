@@ -144,6 +144,8 @@ class Stabilizer:
         self.landing_params = landing or LandingParams()
         self.state = StabilizerState()
         self.log: dict[str, Any] = {}
+        self._tail: tuple[Any, ...] | None = None
+        """What :meth:`finish_log` needs of the last cycle (None: done)."""
         self.set_gains(gains or Gains())
 
     # ----------------------------------------------------------------- gains
@@ -273,6 +275,7 @@ class Stabilizer:
         ref: Reference,
         feedback: bool = True,
         elapsed_ticks: int = 1,
+        finish: bool = True,
     ) -> np.ndarray:
         """One tick: returns the joint references (29,), rad. Fills :attr:`log`.
 
@@ -282,6 +285,9 @@ class Stabilizer:
         where the sensors of some were missed, realtime): every filter and
         integrator advances by that much time (at most
         :data:`MAX_ELAPSED_TICKS`), so a missed tick costs a sample, not time.
+        ``finish=False`` leaves what only the log needs (the capture point's
+        margin, the attitudes it reports) to :meth:`finish_log`, so that a
+        service can send the command first; call it before the next cycle.
         """
         t0 = time.perf_counter()
         self.h_ticks = min(max(int(elapsed_ticks), 1), MAX_ELAPSED_TICKS)
@@ -289,7 +295,6 @@ class Stabilizer:
         g = self.gains
         fb = feedback and g.stabilizer
         kin = self.kin
-        log = self.log
         # ---- 1. estimation --------------------------------------------------
         fr = ref.frames
         G_d = ground_frame(ref.support, fr.p_r, fr.rot_r, fr.p_l, fr.rot_l)
@@ -344,13 +349,6 @@ class Stabilizer:
             hull = convex_hull_pts(poly_r + poly_l)
         else:
             hull = poly_r if poly_r is not None else poly_l
-        cp = c + cd / self.omega  # capture point
-        # for the fall check, the polygon also holds the next foothold
-        cp_hull = hull
-        if ref.next_foot is not None:
-            nf = G_d.to_local(ref.next_foot[0])
-            nyaw = ref.next_foot[1] - G_d.yaw
-            cp_hull = convex_hull_pts(hull + rectangle_pts(nf[0], nf[1], nyaw, SOLE_X, SOLE_Y))
         t2 = time.perf_counter()
 
         # ---- 2. CoM/ZMP layer: eq. (26) --------------------------------------
@@ -510,8 +508,37 @@ class Stabilizer:
         st.tick += 1
 
         # ---- log (telemetry) -------------------------------------------------
+        self._tail = (
+            support, G_d, ref.next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref, c, cd, com_g, fz,
+            fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err,
+            (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0),
+        )  # fmt: skip
+        if finish:
+            self.finish_log()
+        return q_cmd
+
+    def finish_log(self) -> None:
+        """Fill :attr:`log` from the last cycle (telemetry, and the capture
+        point's margin the fall check reads); nothing if done already."""
+        if self._tail is None:
+            return
+        (
+            support, G_d, next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref, c, cd, com_g, fz,
+            fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err, times,
+        ) = self._tail  # fmt: skip
+        self._tail = None
+        st = self.state
+        assert st.attitude is not None
+        cp = c + cd / self.omega  # capture point
+        # for the fall check, the polygon also holds the next foothold
+        cp_hull = hull
+        if next_foot is not None:
+            nf = G_d.to_local(next_foot[0])
+            nyaw = next_foot[1] - G_d.yaw
+            cp_hull = convex_hull_pts(hull + rectangle_pts(nf[0], nf[1], nyaw, SOLE_X, SOLE_Y))
+        t_estimation, t_kinematics, t_com_zmp, t_posture_force, t_ik, t_total = times
         roll_b, pitch_b, yaw_b = rpy_of(R_b)
-        log.update(
+        self.log.update(
             support=support,
             ground=(float(G_d.origin[0]), float(G_d.origin[1]), float(G_d.origin[2]), float(G_d.yaw)),
             zmp_ref=p_ref,
@@ -550,14 +577,13 @@ class Stabilizer:
             gyro_bias=st.attitude.bias,
             ik_error=ik_err,
             hull=hull,
-            t_estimation=t1 - t0,
-            t_kinematics=t2 - t1,
-            t_com_zmp=t3 - t2,
-            t_posture_force=t4 - t3,
-            t_ik=t5 - t4,
-            t_total=t5 - t0,
+            t_estimation=t_estimation,
+            t_kinematics=t_kinematics,
+            t_com_zmp=t_com_zmp,
+            t_posture_force=t_posture_force,
+            t_ik=t_ik,
+            t_total=t_total,
         )
-        return q_cmd
 
     # -------------------------------------------------------------- falling
     def fall_reason(self) -> str | None:

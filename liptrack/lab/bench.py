@@ -73,14 +73,19 @@ def controller_compute(seconds: float = 10.0) -> dict[str, Any]:
     core2 = Core(replace(cfg, controller=replace(cfg.controller, autostart="")), core.kin)
     times: dict[str, list[float]] = {k: [] for k in LAYERS}
     step_times = []
+    command_times = []
     gc.collect()
     for s in rec:
         if walk_tick is not None and s.tick == walk_tick - 1 and core.pattern is not None:
             core2.queued = ("file", core.pattern)
         core2.last_tick = s.tick
         t0 = time.perf_counter()
-        core2.step(s)
+        core2.step_command(s)
+        t1 = time.perf_counter()
+        core2.finish_step()
         step_times.append(time.perf_counter() - t0)
+        if core2.state == "walking":
+            command_times.append(t1 - t0)
         if core2.state == "walking":
             for k in LAYERS:
                 times[k].append(core2.stab.log[k])
@@ -91,6 +96,10 @@ def controller_compute(seconds: float = 10.0) -> dict[str, Any]:
         out[f"{name}_p99_ms"] = _pct(times[k], 99) * 1e3
     out["step_p50_ms"] = _pct(step_times, 50) * 1e3
     out["step_p99_ms"] = _pct(step_times, 99) * 1e3
+    # the command's part (sensors in -> joint references out), while walking;
+    # the tick's remainder (log, fall check) runs after the command is sent
+    out["command_p50_ms"] = _pct(command_times, 50) * 1e3
+    out["command_p99_ms"] = _pct(command_times, 99) * 1e3
     out["p99_fraction_of_budget"] = out["step_p99_ms"] / 5.0
     return out
 

@@ -286,3 +286,34 @@ def test_a_walk_survives_a_quarter_of_its_sensor_ticks_missed(kin):
     assert any(e[0] == "pattern_end" for e in core.events), "the walk did not end"
     assert missed > 0.2 * walking  # a quarter of the walk's ticks
     assert tr.base_pos[2] > 0.8 and tr.com[0] > 2.0  # upright, and it walked its 10 steps' 2.4 m
+
+
+def test_a_tick_split_at_the_command_is_the_same_tick(kin):
+    """The daemon sends the command after :meth:`Core.step_command` and only
+    then runs :meth:`Core.finish_step` (the log, the fall check, a pattern's
+    start or end): the same commands and states as one :meth:`Core.step`,
+    through calibration, standing and a walk's start; a finish left out is
+    done by the next tick's step_command."""
+    from dataclasses import replace
+
+    cfg = Config()
+    cfg = replace(cfg, controller=replace(cfg.controller, autostart="walk"))
+    whole, split, unfinished = Core(cfg, kin), Core(cfg, kin), Core(cfg, kin)
+    emu = Emulator(cfg.sim)
+    states = []
+    for _ in range(int(6.0 / 0.005)):
+        s = emu.sensors()
+        for c in (whole, split, unfinished):
+            c.last_tick = s.tick
+        cmd = whole.step(s)
+        cmd_split = split.step_command(s)
+        split.finish_step()
+        assert np.array_equal(cmd_split, cmd)
+        assert split.state == whole.state
+        assert split.stab.log["cp_margin"] == whole.stab.log["cp_margin"]
+        assert np.array_equal(unfinished.step_command(s), cmd)
+        emu.set_command(cmd)
+        emu.step()
+        if not states or states[-1] != whole.state:
+            states.append(whole.state)
+    assert states == ["calibrating", "standing", "walking"], states

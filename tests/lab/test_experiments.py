@@ -99,7 +99,15 @@ def test_bench_short_is_well_formed():
     assert r.returncode == 0, r.stderr[-2000:]
     b = json.loads(r.stdout)
     for section, keys in {
-        "controller_compute": ["total_p50_ms", "total_p99_ms", "estimation_p99_ms", "ik_p99_ms", "budget_ms"],
+        "controller_compute": [
+            "total_p50_ms",
+            "total_p99_ms",
+            "estimation_p99_ms",
+            "ik_p99_ms",
+            "budget_ms",
+            "command_p50_ms",
+            "command_p99_ms",
+        ],
         "emulator": ["emulator_tick_p50_ms", "mujoco_alone_per_tick_ms"],
         "lockstep": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
         "lockstep_with_recorder": ["ticks_per_s", "realtime_factor", "ratio_to_mujoco_alone"],
