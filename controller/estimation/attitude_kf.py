@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from liptrack.maths.rotations import exp_so3, inv3, log_so3, rpy, rpy_of, skew
+from liptrack.maths.rotations import exp_so3, inv3, log_so3, rpy, rpy_of
 
 G = 9.81
 
@@ -117,21 +117,17 @@ def kinematic_body_rate(rot_pelvis_in_sole_0: np.ndarray, rot_pelvis_in_sole_1: 
 def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: AttitudeParams) -> AttitudeState:
     """Propagate over ``dt`` s with the gyro reading (rad/s, pelvis frame).
 
-    F = [[dR^T, -I dt], [0, I]], P <- F P F^T + Q, written out by blocks.
+    F = [[dR^T, -I dt], [0, I]], P <- F P F^T + Q (two 6x6 products cost
+    less than the eight 3x3 ones of the blocks).
     """
     w = np.asarray(gyro, dtype=float) - state.bias
     dR = exp_so3(w * dt)
     R = state.rot @ dR
-    P = state.cov
-    A = dR.T
-    P11, P12, P22 = P[:3, :3], P[:3, 3:], P[3:, 3:]
-    T1 = A @ P11 - dt * P12.T  # rows of F for the angle block times P
-    T2 = A @ P12 - dt * P22
-    Pn = np.empty((6, 6))
-    Pn[:3, :3] = T1 @ A.T - dt * T2
-    Pn[:3, 3:] = T2
-    Pn[3:, :3] = T2.T
-    Pn[3:, 3:] = P22
+    F = np.zeros((6, 6))
+    F[:3, :3] = dR.T
+    F[0, 3] = F[1, 4] = F[2, 5] = -dt
+    F[3, 3] = F[4, 4] = F[5, 5] = 1.0
+    Pn = F @ state.cov @ F.T
     qa = params.gyro_noise**2 * dt
     qb = params.bias_walk**2 * dt
     for i in range(3):
@@ -164,9 +160,12 @@ def attitude_update(
         uz += float(lin_acc_world[2])
     nu = math.sqrt(ux * ux + uy * uy + uz * uz)
     R = state.rot
-    h = R.T @ np.array([ux / nu, uy / nu, uz / nu])
+    ux, uy, uz = ux / nu, uy / nu, uz / nu
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    h0, h1, h2 = r00 * ux + r10 * uy + r20 * uz, r01 * ux + r11 * uy + r21 * uz, r02 * ux + r12 * uy + r22 * uz
+    h = np.array([h0, h1, h2])  # R^T up
     y = a / na
-    Sk = skew(h)
+    Sk = np.array([[0.0, -h2, h1], [h2, 0.0, -h0], [-h1, h0, 0.0]])  # [h]x
     base = params.accel_dir_noise_rest if at_rest else params.accel_dir_noise
     sigma = base + params.accel_dyn_gain * abs(na / G - 1.0)
     P = state.cov
@@ -180,7 +179,8 @@ def attitude_update(
     dx = K @ (y - h)
     R_new = _orthonormalize(R @ exp_so3(dx[:3]))
     Pn = P - K @ PHt.T  # (I - K H) P
-    Pn = 0.5 * (Pn + Pn.T)
+    Pn += Pn.T  # symmetric again
+    Pn *= 0.5
     return AttitudeState(R_new, state.bias + dx[3:], Pn)
 
 

@@ -59,9 +59,10 @@ def tilt_of_gradient(grad: np.ndarray) -> np.ndarray:
     """The smallest rotation (3x3) that turns the vertical into the normal of
     the plane with gradient ``grad``: applied on the left of a flat foot's
     rotation, it lays the sole on that plane."""
-    n = np.array([-float(grad[0]), -float(grad[1]), 1.0])
-    n /= math.sqrt(float(n @ n))
-    ax, ay, c = -n[1], n[0], n[2]  # z x n = (-n_y, n_x, 0); |z x n| = sin, n_z = cos
+    gx, gy = float(grad[0]), float(grad[1])
+    r = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
+    n0, n1, c = -gx * r, -gy * r, r  # the unit normal
+    ax, ay = -n1, n0  # z x n = (-n_y, n_x, 0); |z x n| = sin, n_z = cos
     k = 1.0 / (1.0 + c)
     return np.array(
         [

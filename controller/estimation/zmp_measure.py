@@ -39,15 +39,19 @@ def sole_wrench(
     assumed static (its acceleration is neglected).
     Returns (force (3,), torque (3,)).
     """
-    f_s = np.asarray(ft[:3], dtype=float)
-    t_s = np.asarray(ft[3:6], dtype=float)
-    w_sole = rot_sensor_to_world.T @ np.array([0.0, 0.0, -geom.sole_mass * g])  # sole weight, sensor frame
-    f_g = f_s - w_sole
-    c = np.asarray(geom.sole_com)
-    o = np.asarray(geom.sole_point)
-    t_about_sensor = t_s - cross3(c, w_sole)
-    t_about_point = t_about_sensor - cross3(o, f_g)
-    return f_g, t_about_point
+    fx, fy, fz, tx, ty, tz = np.asarray(ft[:6], dtype=float).tolist()
+    # the sole's weight in the sensor frame: R^T (0, 0, -m g), R's last row
+    _, _, (r20, r21, r22) = np.asarray(rot_sensor_to_world, dtype=float).tolist()
+    mg = -geom.sole_mass * g
+    wx, wy, wz = r20 * mg, r21 * mg, r22 * mg
+    gx, gy, gz = fx - wx, fy - wy, fz - wz  # the ground's force on the sole
+    cx, cy, cz = geom.sole_com
+    ox, oy, oz = geom.sole_point
+    # about the sensor (less the weight's moment), then about the foot point
+    ux, uy, uz = tx - (cy * wz - cz * wy), ty - (cz * wx - cx * wz), tz - (cx * wy - cy * wx)
+    return np.array([gx, gy, gz]), np.array(
+        [ux - (oy * gz - oz * gy), uy - (oz * gx - ox * gz), uz - (ox * gy - oy * gx)]
+    )
 
 
 def zmp_of_wrenches(

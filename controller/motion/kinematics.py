@@ -98,6 +98,7 @@ class Kinematics:
         self.f_c = m.getFrameId("chest", pin.FrameType.BODY)
         self.f_imu = m.getFrameId("imu")
         self.mass = float(pin.computeTotalMass(m))
+        self._neutral = pin.neutral(m)
         self.lower = m.lowerPositionLimit[self.qidx].copy()
         self.upper = m.upperPositionLimit[self.qidx].copy()
         q = self.configuration(np.zeros(wire.NUM_JOINTS))
@@ -114,7 +115,7 @@ class Kinematics:
         self, joints: np.ndarray, p_b: np.ndarray | None = None, rot_b: np.ndarray | None = None
     ) -> np.ndarray:
         """Pinocchio configuration from joint angles and a pelvis pose."""
-        q = pin.neutral(self.model)
+        q = self._neutral.copy()
         if p_b is not None:
             q[0:3] = p_b
         if rot_b is not None:
@@ -126,8 +127,10 @@ class Kinematics:
         """Fig. 4 frames (and the CoM) for configuration ``q``, world frame."""
         m, d = self.model, self.data
         if with_com:
-            pin.centerOfMass(m, d, q, False)
-        pin.framesForwardKinematics(m, d, q)
+            pin.centerOfMass(m, d, q, False)  # runs the forward kinematics too
+            pin.updateFramePlacements(m, d)
+        else:
+            pin.framesForwardKinematics(m, d, q)
         of = d.oMf
         return Frames(
             of[self.f_r].translation.copy(),

@@ -153,9 +153,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
 
 def inv3(M: np.ndarray) -> np.ndarray:
     """Inverse of a 3x3 matrix by cofactors (much faster than np.linalg.inv here)."""
-    a, b, c = float(M[0, 0]), float(M[0, 1]), float(M[0, 2])
-    d, e, f = float(M[1, 0]), float(M[1, 1]), float(M[1, 2])
-    g, h, i = float(M[2, 0]), float(M[2, 1]), float(M[2, 2])
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(M, dtype=float).tolist()
     A, B, C = e * i - f * h, -(d * i - f * g), d * h - e * g
     det = a * A + b * B + c * C
     if det == 0.0:
