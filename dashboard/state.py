@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from liptrack import wire
+from liptrack.maths import timing_hist
 
 PLOTS: dict[str, tuple[str, list[tuple[str, str]]]] = {
     # plot -> (title, [(series label, telemetry path)]); paths index Telemetry fields
@@ -101,12 +102,19 @@ class History:
         return (t, *[np.array(self.cols[p], dtype=float) for _l, p in series])
 
 
+JITTER_P99_MAX_MS = 0.5
+"""The emulator's publish lag after the deadline, p99 over the window, above
+which the tick counts as degraded (issue 18's jitter target), ms."""
+
+
 class TickHealth:
     """The 5 ms tick's health over the last few seconds, from the emulator's
-    status (about 10 Hz): the tick rate, the share of late ticks and the ticks
-    that ran without a command. Degraded (red) when the rate is off by more
-    than 5 %, more than 0.1 % of the ticks are late, or any ran without a
-    command in realtime."""
+    status (about 10 Hz): the tick rate, the share of late ticks, the ticks
+    that ran without a command and, from the emulator's own timing
+    histograms, its publish jitter and command latency (p99). Degraded (red)
+    when the rate is off by more than 5 %, more than 0.1 % of the ticks are
+    late, any ran without a command, or the jitter p99 exceeds
+    :data:`JITTER_P99_MAX_MS`, in realtime."""
 
     def __init__(self, window_s: float = 5.0) -> None:
         self.window_s = window_s
@@ -115,7 +123,18 @@ class TickHealth:
     def update(self, st: wire.SimStatus, now: float) -> None:
         if self.samples and st.ticks_total < self.samples[-1][1]:
             self.samples.clear()  # a restarted emulator
-        self.samples.append((now, st.ticks_total, st.late_commands, st.ticks_without_command, st.mode, st.dt))
+        self.samples.append(
+            (
+                now,
+                st.ticks_total,
+                st.late_commands,
+                st.ticks_without_command,
+                st.mode,
+                st.dt,
+                st.publish_lag_hist,
+                st.command_latency_hist,
+            )
+        )
         while self.samples and now - self.samples[0][0] > self.window_s:
             self.samples.popleft()
 
@@ -123,18 +142,21 @@ class TickHealth:
         """(text, degraded)."""
         if len(self.samples) < 2:
             return "tick health: (waiting for the emulator)", False
-        t0, n0, l0, w0, _, _ = self.samples[0]
-        t1, n1, l1, w1, mode, dt = self.samples[-1]
+        t0, n0, l0, w0, _, _, lag0, lat0 = self.samples[0]
+        t1, n1, l1, w1, mode, dt, lag1, lat1 = self.samples[-1]
         ticks = n1 - n0
         rate = ticks / (t1 - t0) if t1 > t0 else 0.0
         late = (l1 - l0) / ticks if ticks > 0 else 0.0
         without = w1 - w0
         if mode != "realtime":
             return f"tick: lockstep, {rate:.0f} ticks/s", False
-        degraded = abs(rate * dt - 1.0) > 0.05 or late > 0.001 or without > 0
+        jitter = timing_hist.percentile_ms(timing_hist.window(lag0, lag1), 99)
+        latency = timing_hist.percentile_ms(timing_hist.window(lat0, lat1), 99)
+        degraded = abs(rate * dt - 1.0) > 0.05 or late > 0.001 or without > 0 or jitter > JITTER_P99_MAX_MS
         mark = "\U0001f534 DEGRADED" if degraded else "\U0001f7e2 ok"
+        timing = "" if math.isnan(jitter) else f" · jitter p99 {jitter:.2f} ms · latency p99 {latency:.1f} ms"
         return (
-            f"tick: {mark} · {rate:.0f} Hz · late {100 * late:.2f} % · without a command: {without} "
+            f"tick: {mark} · {rate:.0f} Hz · late {100 * late:.2f} % · without a command: {without}{timing} "
             f"(last {self.window_s:.0f} s)",
             degraded,
         )

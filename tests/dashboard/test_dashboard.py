@@ -293,3 +293,23 @@ def test_tick_health_turns_red_when_the_tick_degrades():
     for i in range(11):
         h4.update(st(100 * i, 0, 0, "lockstep"), 0.2 * i)
     assert h4.summary() == ("tick: lockstep, 500 ticks/s", False)
+    # the emulator's own timing: jitter and latency p99 over the window
+    from liptrack.maths import timing_hist
+
+    def timed(i: int, lag_s: float) -> wire.SimStatus:
+        m = st(40 * i, 0, 0)
+        lag, lat = timing_hist.TimingHist(), timing_hist.TimingHist()
+        for _ in range(40 * i):
+            lag.add(lag_s)
+            lat.add(0.00157)  # the bin 1.55-1.6 ms
+        m.publish_lag_hist, m.command_latency_hist = lag.snapshot(), lat.snapshot()
+        return m
+
+    h5, h6 = TickHealth(), TickHealth()
+    for i in range(11):
+        h5.update(timed(i, 0.00003), 0.2 * i)  # on time
+        h6.update(timed(i, 0.0008), 0.2 * i)  # every tick 0.8 ms late
+    text, bad = h5.summary()
+    assert not bad and "jitter p99 0.05 ms" in text and "latency p99 1.6 ms" in text, text
+    text, bad = h6.summary()
+    assert bad and "jitter p99 0.85 ms" in text, text
