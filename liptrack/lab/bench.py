@@ -178,26 +178,52 @@ def browser_available() -> str | None:
     return None
 
 
+_BROWSER_SCRIPT = """
+import sys, time
+from playwright.sync_api import sync_playwright
+with sync_playwright() as pw:
+    b = pw.chromium.launch(executable_path=sys.argv[1], headless=True,
+        args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update"])
+    page = b.new_page()
+    page.goto(sys.argv[2], timeout=60_000)
+    print("ready", flush=True)
+    sys.stdin.read()  # until the bench closes the pipe
+    b.close()
+"""
+
+
 class _Browser:
-    """Headless Chromium showing the dashboard while a realtime run is measured."""
+    """Headless Chromium showing the dashboard while a realtime run is measured.
+
+    Driven from its own process: Playwright's driver thread, at normal
+    priority beside Chromium, held the GIL the observer's callbacks wait for,
+    so in the bench's own process it would have measured its own delays."""
 
     def __init__(self, url: str) -> None:
-        from playwright.sync_api import sync_playwright
+        import subprocess
+        import sys
 
-        self._pw = sync_playwright().start()
-        self._b = self._pw.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update"],
+        self._p = subprocess.Popen(
+            [sys.executable, "-c", _BROWSER_SCRIPT, CHROMIUM, url],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
         )
-        self.page = self._b.new_page()
-        self.page.goto(url, timeout=60_000)
+        line = self._p.stdout.readline() if self._p.stdout else ""
+        if line.strip() != "ready":
+            err = self._p.stderr.read()[-2000:] if self._p.stderr else ""
+            self.close()
+            raise RuntimeError(f"the headless browser did not open the dashboard: {err}")
 
     def close(self) -> None:
         try:
-            self._b.close()
-        finally:
-            self._pw.stop()
+            if self._p.stdin:
+                self._p.stdin.close()
+            self._p.wait(timeout=30)
+        except Exception:
+            self._p.kill()
+            self._p.wait()
 
 
 def realtime_run(

@@ -220,3 +220,47 @@ def test_loop_figures_identify_a_known_lag_and_force_steps():
     assert f["zmp_lag_fit_rms_m"] < 5e-4
     assert f["est_force_diff_target_step_n"] == pytest.approx(-150.0)
     assert f["est_force_diff_realised_step_n"] == pytest.approx(100.0)
+
+
+@pytest.mark.integration
+def test_bench_browser_opens_a_page_from_its_own_process_and_says_why_not():
+    """bench --browser drives headless Chromium from a separate process (its
+    Playwright thread would share the observer's GIL): it opens a served page
+    and closes; a page that does not load is an error that says so."""
+    import http.server
+    import threading
+
+    from helpers import require
+
+    from liptrack.lab import bench
+    from liptrack.lab.run import free_port
+
+    require(bench.browser_available())
+
+    seen: list[str] = []
+
+    class Page(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):  # http.server's name
+            seen.append(self.path)
+            body = b"<html><body>liptrack bench page</body></html>"
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *a):
+            pass
+
+    port = free_port()
+    srv = http.server.HTTPServer(("127.0.0.1", port), Page)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    try:
+        b = bench._Browser(f"http://127.0.0.1:{port}/")
+        assert b._p.poll() is None and "/" in seen  # open, in another process
+        b.close()
+        assert b._p.returncode == 0
+    finally:
+        srv.shutdown()
+    with pytest.raises(RuntimeError, match="did not open the dashboard"):
+        bench._Browser(f"http://127.0.0.1:{free_port()}/")  # nothing listens there
