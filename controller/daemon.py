@@ -49,7 +49,7 @@ from liptrack.maths.rotations import mean_yaw, yaw_of
 from liptrack.memstats import process_memory
 from liptrack.net import Fifo, Latest, open_session
 from liptrack.params import ParamError, ParamSet, describe, get_params
-from liptrack.realtime import GcPause, io_priority, io_threads, normal_thread, tick_thread
+from liptrack.realtime import GcPause, IoThreadsKeeper, io_priority, normal_thread, tick_thread
 
 log = logging.getLogger("controller")
 
@@ -245,9 +245,7 @@ class Core:
         What only follows from it (the log, the fall check, a pattern's start
         or end) is left to :meth:`finish_step`, so a service sends the command
         first; a pending finish is done here if it was not called."""
-        if self._post is not None:
-            self.finish_step()
-        self._post = ("", -1)
+        self.finish_step()
         c = self.cfg.controller
         tick = s.tick
         q = np.asarray(s.q)
@@ -323,7 +321,7 @@ class Core:
     def finish_step(self) -> None:
         """The rest of the tick :meth:`step_command` began: the stabilizer's
         log, then the fall check and the pattern's start or end, in that
-        order (as one step did them)."""
+        order (as one step did them); nothing if done already."""
         post, self._post = self._post, None
         self.stab.finish_log()
         if post is None:
@@ -689,17 +687,11 @@ class ControllerService:
                 gcp.close()
 
     def _loop(self, stop: threading.Event, core: Core, dt: float, realtime: bool, gcp: GcPause | None) -> None:
-        io_prio = io_priority(self.c.rt_priority) if realtime else 0
-        last_raise = time.monotonic()
+        io_keeper = IoThreadsKeeper(io_priority(self.c.rt_priority) if realtime else 0)
         while not stop.is_set():
             if gcp is not None:
                 gcp.idle()
-            if io_prio and time.monotonic() - last_raise > 2.0:
-                # Zenoh starts threads as links come and go (the acceptor's once
-                # this process takes the meeting endpoint over): give them the
-                # I/O priority too; between ticks, as the emulator does
-                io_threads(io_prio)
-                last_raise = time.monotonic()
+            io_keeper.maybe(time.perf_counter())  # between ticks, as the emulator does
             if not self.sensor_in.pending():
                 self.wake.wait(timeout=0.01)
                 self.wake.clear()

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -144,8 +146,8 @@ class Stabilizer:
         self.landing_params = landing or LandingParams()
         self.state = StabilizerState()
         self.log: dict[str, Any] = {}
-        self._tail: tuple[Any, ...] | None = None
-        """What :meth:`finish_log` needs of the last cycle (None: done)."""
+        self._tail: Callable[[], None] | None = None
+        """The last cycle's :meth:`_fill_log`, for :meth:`finish_log` (None: done)."""
         self.set_gains(gains or Gains())
 
     # ----------------------------------------------------------------- gains
@@ -507,11 +509,11 @@ class Stabilizer:
         t5 = time.perf_counter()
         st.tick += 1
 
-        # ---- log (telemetry) -------------------------------------------------
-        self._tail = (
-            support, G_d, ref.next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref, c, cd, com_g, fz,
-            fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err,
-            (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0),
+        # ---- log (telemetry): a call kept for finish_log -----------------------
+        self._tail = partial(
+            self._fill_log, support, G_d, ref.next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref,
+            c, cd, com_g, fz, fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err,
+            (t0, t1, t2, t3, t4, t5),
         )  # fmt: skip
         if finish:
             self.finish_log()
@@ -520,13 +522,15 @@ class Stabilizer:
     def finish_log(self) -> None:
         """Fill :attr:`log` from the last cycle (telemetry, and the capture
         point's margin the fall check reads); nothing if done already."""
-        if self._tail is None:
-            return
-        (
-            support, G_d, next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref, c, cd, com_g, fz,
-            fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err, times,
-        ) = self._tail  # fmt: skip
-        self._tail = None
+        tail, self._tail = self._tail, None
+        if tail is not None:
+            tail()
+
+    def _fill_log(
+        self, support, G_d, next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref,
+        c, cd, com_g, fz, fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err,
+        times,
+    ) -> None:  # fmt: skip
         st = self.state
         assert st.attitude is not None
         cp = c + cd / self.omega  # capture point
@@ -536,7 +540,7 @@ class Stabilizer:
             nf = G_d.to_local(next_foot[0])
             nyaw = next_foot[1] - G_d.yaw
             cp_hull = convex_hull_pts(hull + rectangle_pts(nf[0], nf[1], nyaw, SOLE_X, SOLE_Y))
-        t_estimation, t_kinematics, t_com_zmp, t_posture_force, t_ik, t_total = times
+        t0, t1, t2, t3, t4, t5 = times
         roll_b, pitch_b, yaw_b = rpy_of(R_b)
         self.log.update(
             support=support,
@@ -577,12 +581,12 @@ class Stabilizer:
             gyro_bias=st.attitude.bias,
             ik_error=ik_err,
             hull=hull,
-            t_estimation=t_estimation,
-            t_kinematics=t_kinematics,
-            t_com_zmp=t_com_zmp,
-            t_posture_force=t_posture_force,
-            t_ik=t_ik,
-            t_total=t_total,
+            t_estimation=t1 - t0,
+            t_kinematics=t2 - t1,
+            t_com_zmp=t3 - t2,
+            t_posture_force=t4 - t3,
+            t_ik=t5 - t4,
+            t_total=t5 - t0,
         )
 
     # -------------------------------------------------------------- falling

@@ -121,20 +121,9 @@ class TickHealth:
         self.samples: deque = deque()
 
     def update(self, st: wire.SimStatus, now: float) -> None:
-        if self.samples and st.ticks_total < self.samples[-1][1]:
+        if self.samples and st.ticks_total < self.samples[-1][1].ticks_total:
             self.samples.clear()  # a restarted emulator
-        self.samples.append(
-            (
-                now,
-                st.ticks_total,
-                st.late_commands,
-                st.ticks_without_command,
-                st.mode,
-                st.dt,
-                st.publish_lag_hist,
-                st.command_latency_hist,
-            )
-        )
+        self.samples.append((now, st))
         while self.samples and now - self.samples[0][0] > self.window_s:
             self.samples.popleft()
 
@@ -142,16 +131,16 @@ class TickHealth:
         """(text, degraded)."""
         if len(self.samples) < 2:
             return "tick health: (waiting for the emulator)", False
-        t0, n0, l0, w0, _, _, lag0, lat0 = self.samples[0]
-        t1, n1, l1, w1, mode, dt, lag1, lat1 = self.samples[-1]
-        ticks = n1 - n0
+        (t0, a), (t1, b) = self.samples[0], self.samples[-1]
+        ticks = b.ticks_total - a.ticks_total
         rate = ticks / (t1 - t0) if t1 > t0 else 0.0
-        late = (l1 - l0) / ticks if ticks > 0 else 0.0
-        without = w1 - w0
+        late = (b.late_commands - a.late_commands) / ticks if ticks > 0 else 0.0
+        without = b.ticks_without_command - a.ticks_without_command
+        mode, dt = b.mode, b.dt
         if mode != "realtime":
             return f"tick: lockstep, {rate:.0f} ticks/s", False
-        jitter = timing_hist.percentile_ms(timing_hist.window(lag0, lag1), 99)
-        latency = timing_hist.percentile_ms(timing_hist.window(lat0, lat1), 99)
+        jitter = timing_hist.percentile_ms(timing_hist.window(a.publish_lag_hist, b.publish_lag_hist), 99)
+        latency = timing_hist.percentile_ms(timing_hist.window(a.command_latency_hist, b.command_latency_hist), 99)
         degraded = abs(rate * dt - 1.0) > 0.05 or late > 0.001 or without > 0 or jitter > JITTER_P99_MAX_MS
         mark = "\U0001f534 DEGRADED" if degraded else "\U0001f7e2 ok"
         timing = "" if math.isnan(jitter) else f" · jitter p99 {jitter:.2f} ms · latency p99 {latency:.1f} ms"

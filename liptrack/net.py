@@ -128,6 +128,10 @@ class Fifo:
         except IndexError:
             return None
 
+    def take_stamped(self) -> tuple[bytes | None, float]:
+        """:meth:`take`, as :meth:`Latest.take_stamped` (a queue keeps no arrival time: 0.0)."""
+        return self.take(), 0.0
+
     def pending(self) -> bool:
         return bool(self._q)
 

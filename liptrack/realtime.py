@@ -19,6 +19,7 @@ import gc
 import logging
 import os
 import threading
+import time
 from dataclasses import dataclass, field
 
 log = logging.getLogger("realtime")
@@ -117,8 +118,8 @@ network, transmit, receive, acceptor), all of which carry messages. The
 acceptor's ("acc-") reads the links the process *accepted*: on the meeting
 point (the emulator) every command from the controller went through it. Left at
 SCHED_OTHER, a busy browser (Chromium's GPU process runs at nice -8) delayed
-it by up to 78 ms: 3-11 % of the commands late with the dashboard open, none
-once it was raised (``liptrack bench``, 2026-12-20)."""
+it by up to 78 ms: 7.5-12 % of the ticks late with the recorder, the dashboard
+and a browser, none once it was raised (``liptrack bench``, 2026-12-20)."""
 
 CALLBACK_THREADS = "pyo3-closure"
 """In the Python name of the threads zenoh-python runs the subscriber and
@@ -170,6 +171,24 @@ def io_threads(priority: int) -> RealtimeReport:
     if n:
         rep.granted.append(f"SCHED_FIFO {priority} for {n} Zenoh I/O and callback threads")
     return rep
+
+
+class IoThreadsKeeper:
+    """Gives this process's Zenoh I/O and callback threads the I/O priority
+    again (:func:`io_threads`) at most every ``period_s``: Zenoh starts threads
+    as links come and go (the acceptor's once a process takes the meeting
+    endpoint over). Call :meth:`maybe` between ticks; priority 0 does nothing."""
+
+    def __init__(self, priority: int, period_s: float = 2.0) -> None:
+        self.priority = priority
+        self.period_s = period_s
+        self._last = time.perf_counter()
+
+    def maybe(self, now: float) -> None:
+        """``now``: ``time.perf_counter()``, s."""
+        if self.priority and now - self._last > self.period_s:
+            io_threads(self.priority)
+            self._last = now
 
 
 def normal_thread() -> None:

@@ -28,7 +28,6 @@ import threading
 import time
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from liptrack import wire
@@ -39,6 +38,9 @@ from liptrack.terrain_spec import parse_terrain
 from simrobot.emulator import Emulator, PhysicsError, plant_delay_ticks
 
 log = logging.getLogger("simrobot")
+
+_PUB_SLOTS = 8
+"""Realtime: the last ticks whose publish times are kept, to time their commands."""
 
 
 class SimService:
@@ -105,9 +107,8 @@ class SimService:
         """Realtime: each tick's sensors published after its deadline, s."""
         self.command_latency = TimingHist()
         """Realtime: a tick's sensors published to its command received, s."""
-        self._pub_at = np.zeros(8)
-        """Realtime: when the sensors of tick ``k`` were published (slot ``k % 8``), s."""
-        self._pub_tick = np.full(8, -1, dtype=np.int64)
+        self._pub_at = [(-1, 0.0)] * _PUB_SLOTS
+        """Realtime: (tick k, when its sensors were published, s) in slot ``k % _PUB_SLOTS``."""
         self._truth_bytes = b""
         self.state = "waiting"
         self.last_cmd_wall = time.monotonic()
@@ -208,10 +209,7 @@ class SimService:
         e = self.emu
         need = max(e.tick - e.lead, 0)
         while True:
-            if isinstance(self.cmd_in, Latest):
-                p, arrived = self.cmd_in.take_stamped()
-            else:
-                p, arrived = self.cmd_in.take(), 0.0
+            p, arrived = self.cmd_in.take_stamped()
             if p is None:
                 if self._early is None or self._early.tick > need:
                     return None
@@ -223,9 +221,9 @@ class SimService:
                     self.bad += 1
                     log.debug("bad command: %s", ex)
                     continue
-                slot = cmd.tick % 8
-                if arrived and cmd.reset_count == e.reset_count and self._pub_tick[slot] == cmd.tick:
-                    self.command_latency.add(arrived - self._pub_at[slot])
+                tick, t_pub = self._pub_at[cmd.tick % _PUB_SLOTS]
+                if arrived and cmd.reset_count == e.reset_count and tick == cmd.tick:
+                    self.command_latency.add(arrived - t_pub)
             if cmd.reset_count != e.reset_count or cmd.tick < need:
                 late = cmd.reset_count == e.reset_count and self.applied_tick < cmd.tick
                 if late and isinstance(self.cmd_in, Latest):
@@ -389,14 +387,14 @@ class SimService:
         sensors just published. A command missing at the cutoff is counted
         late and the previous one is reused; the watchdog holds the servos
         after ``watchdog_s``."""
-        from liptrack.realtime import GcPause, io_priority, io_threads, tick_thread
+        from liptrack.realtime import GcPause, IoThreadsKeeper, io_priority, tick_thread
 
         self.announce_plant()
         sc = self.scfg
         dt = self.emu.dt
         self.realtime_report = tick_thread(sc.rt_priority, sc.rt_cpu)
-        io_prio = io_priority(sc.rt_priority)
-        last_raise = time.perf_counter()
+        # the meeting point's Zenoh threads for each peer start as the peer connects
+        io_keeper = IoThreadsKeeper(io_priority(sc.rt_priority))
         gcp = GcPause()
         self.last_cmd_wall = time.monotonic()
         self.state = "waiting"
@@ -408,9 +406,7 @@ class SimService:
                 t_pub = time.perf_counter()
                 self._publish_prepared()
                 self.publish_lag.add(t_pub - deadline)
-                slot = self.emu.tick % 8
-                self._pub_at[slot] = t_pub
-                self._pub_tick[slot] = self.emu.tick
+                self._pub_at[self.emu.tick % _PUB_SLOTS] = (self.emu.tick, t_pub)
                 self.maybe_status()
                 next_deadline = deadline + dt
                 cutoff = next_deadline - min(0.8 * dt, 1.5 * budget + 0.0003)
@@ -467,11 +463,8 @@ class SimService:
                 gcp.idle()
                 # to the next deadline: sleep, then spin the last part
                 now_p = time.perf_counter()
-                if io_prio and now_p - last_raise > 2.0 and next_deadline - now_p > 0.002:
-                    # the meeting point's Zenoh threads for each peer start as
-                    # the peer connects: give them the I/O priority too
-                    io_threads(io_prio)
-                    last_raise = now_p
+                if next_deadline - now_p > 0.002:
+                    io_keeper.maybe(now_p)
                 if now_p > next_deadline + dt:
                     # overloaded: skip the missed deadlines instead of bursting
                     missed = int((now_p - next_deadline) // dt)

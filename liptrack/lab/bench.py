@@ -86,7 +86,6 @@ def controller_compute(seconds: float = 10.0) -> dict[str, Any]:
         step_times.append(time.perf_counter() - t0)
         if core2.state == "walking":
             command_times.append(t1 - t0)
-        if core2.state == "walking":
             for k in LAYERS:
                 times[k].append(core2.stab.log[k])
     out: dict[str, Any] = {"ticks": len(rec), "walking_ticks": len(times["t_total"]), "budget_ms": 5.0}

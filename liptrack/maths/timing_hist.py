@@ -9,6 +9,8 @@ upper edge of the bin it falls in (so at most one bin width high).
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 EDGES_MS: tuple[float, ...] = tuple(
@@ -20,7 +22,7 @@ below 0 fall in bin 0, values from the last edge on in the overflow bin."""
 N_BINS = len(EDGES_MS)
 """Bins, the overflow bin included (one per edge)."""
 
-_EDGES_S = np.asarray(EDGES_MS) * 1e-3
+_EDGES_S = tuple(e * 1e-3 for e in EDGES_MS)
 
 
 class TimingHist:
@@ -32,8 +34,8 @@ class TimingHist:
         self.counts = np.zeros(N_BINS, dtype=np.int64)
 
     def add(self, seconds: float) -> None:
-        """Count one timing, s (no allocation)."""
-        i = int(np.searchsorted(_EDGES_S, seconds, side="right")) - 1
+        """Count one timing, s (no allocation; a bisection of the edges)."""
+        i = bisect_right(_EDGES_S, seconds) - 1
         self.counts[i if i > 0 else 0] += 1
 
     def snapshot(self) -> list[int]:
