@@ -49,8 +49,10 @@ from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams
 from controller.estimation.ground_frame import GroundFrame, ground_frame, relative
 from controller.estimation.ground_slope import (
     GroundSlopeState,
+    edge_search_step,
     flat_contact,
     ground_slope_step,
+    landing_window,
     on_edge,
     rotate_gradient,
     tilt_of_gradient,
@@ -389,7 +391,8 @@ class Stabilizer:
             # foot torque targets in each sole's frame (reaction torques about the sole point)
             tau_ref_r = Rr_g.T @ dist.tau_r
             tau_ref_l = Rl_g.T @ dist.tau_l
-            touch = self.landing_params.touch_n
+            lp = self.landing_params
+            touch = lp.touch_n
             # a support foot tracks its target; a swing foot in contact with the
             # ground complies with it (zero torque); in the air it returns to neutral
             ref_r = tau_ref_r if poly_r is not None else (np.zeros(3) if f_r[2] > touch else t_r)
@@ -417,7 +420,18 @@ class Stabilizer:
             # laid parallel to it before eq. (15)
             n_r = fm.rot_r[:, 2] if flat_r else None
             n_l = fm.rot_l[:, 2] if flat_l else None
-            ground_slope_step(st.slope, support, n_r, n_l, self.landing_params.slope_t, self.h)
+            ground_slope_step(st.slope, support, n_r, n_l, lp.slope_t, self.h)
+            if lp.edge_search_rate > 0.0 and not at_rest:
+                # a landing foot on an edge of its sole: the ground is higher there
+                land_r, land_l = landing_window(st.slope, support, ref.swing)
+                for es, grad, f, cop, R, landing in (
+                    (st.slope.search_r, st.slope.r, f_r, cop_r, fm.rot_r, land_r),
+                    (st.slope.search_l, st.slope.l, f_l, cop_l, fm.rot_l, land_l),
+                ):
+                    edge_search_step(
+                        es, grad, float(f[2]), cop, math.atan2(R[1, 0], R[0, 0]), lp.edge_search_rate,
+                        lp.edge_search_s, lp.edge_search_n, touch, SOLE_X, SOLE_Y, self.h, landing,
+                    )  # fmt: skip
             dyaw = G_d.yaw - G_m.yaw  # measured world -> pattern world
             grad_r = rotate_gradient(st.slope.r, dyaw)
             grad_l = rotate_gradient(st.slope.l, dyaw)

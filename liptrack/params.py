@@ -136,6 +136,14 @@ class LandingParams:
     """Time constant of the ground-inclination estimate under each foot, s
     (0: the ground is taken as level, as the paper's pattern assumes; see
     controller/estimation/ground_slope.py and docs/equations.md)."""
+    edge_search_rate: float = 0.3
+    """The edge search (liptrack's addition, controller/estimation/ground_slope.py):
+    how fast a landing foot that came down on an edge of its sole turns its
+    ground estimate towards that edge, rad/s (0: off)."""
+    edge_search_s: float = 0.3
+    """Longest edge search after a landing, s."""
+    edge_search_n: float = 50.0
+    """A landing is read once the foot carries this vertical force, N."""
 
 
 @dataclass(frozen=True)
@@ -210,6 +218,14 @@ SPECS: dict[str, Spec] = {
     "landing": Spec("bool", doc="landing and ground-height adaptation", group="landing", field="enabled"),
     "slope_t": Spec(
         "float", 0.0, 10.0, "s", "ground-inclination estimate's time constant (0: level ground)", group="landing"
+    ),
+    "edge_search_rate": Spec(
+        "float",
+        0.0,
+        2.0,
+        "rad/s",
+        "a landing foot on an edge turns its ground estimate towards it (0: off)",
+        group="landing",
     ),
 }
 

@@ -19,6 +19,15 @@ stabilizer tilts each foot's reference frame parallel to its estimate before
 eq. (15), so eq. (14)'s neutral point is the ground's inclination rather than the flat pattern's, and
 predicts the landing height from the support foot's gradient.
 
+A foot that lands flat on ground tilted under it touches down on one edge of
+its sole, and eq. (14) turns it flat only as fast as its torque error over D
+allows: under a lightly loaded landing foot that is a few degrees a second,
+longer than the double support (5 degrees across: 0.4 s). The *edge search*
+(:func:`edge_search_step`) reads the edge a landing foot first comes down on,
+with its F/T sensor, as ground that is higher there, and turns that foot's
+ground estimate towards it at a fixed rate until the centre of pressure
+leaves that edge (the sole lies on the ground) or a time limit passes.
+
 Gradients are ``(dz/dx, dz/dy)`` of the ground plane in a world frame with a
 vertical z axis (m/m). All pure functions; state is passed in and returned.
 """
@@ -38,8 +47,24 @@ EDGE_MARGIN_M = 0.01
 """A foot whose centre of pressure is this close to an edge of its sole stands on that edge, m."""
 SWING_T_S = 0.1
 """Time constant of a swing foot's estimate moving to the support foot's, s."""
+LANDING_FROM = 0.5
+"""A swing foot's landing is read from this far through its swing on (the
+force of a foot lifting off can dip under the touchdown force and come back)."""
 MAX_GRADIENT = math.tan(math.radians(10.0))
 """Largest gradient kept (10 degrees)."""
+
+
+@dataclass
+class EdgeSearch:
+    """One foot's edge search (:func:`edge_search_step`)."""
+
+    airborne: bool = False
+    """The foot has been off the ground since its last landing was read."""
+    edge: tuple[int, int] = (0, 0)
+    """The edge it landed on and still stands on: (+1 toe / -1 heel / 0,
+    +1 left / -1 right / 0), in its sole frame; (0, 0): no search."""
+    t: float = 0.0
+    """Time since the landing was read, s."""
 
 
 @dataclass
@@ -47,6 +72,10 @@ class GroundSlopeState:
     r: np.ndarray = field(default_factory=lambda: np.zeros(2))
     """Gradient of the ground under the right foot (measured world frame), m/m."""
     l: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    search_r: EdgeSearch = field(default_factory=EdgeSearch)
+    search_l: EdgeSearch = field(default_factory=EdgeSearch)
+    last_swing: str | None = None
+    """The pattern's last swing foot ("r", "l"): in double support, the landing one."""
 
 
 def gradient_of_normal(normal: np.ndarray) -> np.ndarray:
@@ -99,6 +128,82 @@ def on_edge(fz: float, cop: np.ndarray | None, min_n: float, sole_x: tuple, sole
         return False
     m = EDGE_MARGIN_M
     return not (sole_x[0] + m < cop[0] < sole_x[1] - m and sole_y[0] + m < cop[1] < sole_y[1] - m)
+
+
+def sole_edge(cop: np.ndarray, sole_x: tuple, sole_y: tuple, margin: float = EDGE_MARGIN_M) -> tuple[int, int]:
+    """Which edges of the sole rectangle ``sole_x`` x ``sole_y`` (m) the centre
+    of pressure ``cop`` (m, sole frame) lies within ``margin`` (m) of, or
+    beyond: (+1 toe / -1 heel / 0, +1 left / -1 right / 0)."""
+    ex = 1 if cop[0] >= sole_x[1] - margin else (-1 if cop[0] <= sole_x[0] + margin else 0)
+    ey = 1 if cop[1] >= sole_y[1] - margin else (-1 if cop[1] <= sole_y[0] + margin else 0)
+    return ex, ey
+
+
+def edge_search_step(
+    es: EdgeSearch,
+    grad: np.ndarray,
+    fz: float,
+    cop: np.ndarray | None,
+    yaw: float,
+    rate: float,
+    t_max: float,
+    latch_n: float,
+    touch_n: float,
+    sole_x: tuple,
+    sole_y: tuple,
+    dt: float,
+    landing: bool = True,
+) -> None:
+    """One tick of a foot's edge search; updates ``es`` and ``grad`` (that
+    foot's ground gradient, measured world frame) in place.
+
+    ``fz``: the foot's vertical force, N; ``cop``: its centre of pressure (m,
+    sole frame; None without contact); ``yaw``: the sole's yaw in the measured
+    world frame, rad; ``rate``: how fast the estimate turns, rad/s (0: off);
+    ``t_max``: longest search, s; ``latch_n``: the load at which a landing is
+    read, N; ``touch_n``: below it the foot is in the air, N.
+
+    A foot that has been in the air reads its landing, while the pattern
+    lands it, once it carries ``latch_n`` (again after each bounce): the
+    edges its centre of pressure is on then. While it stays on them (each
+    axis on its own) and for at most ``t_max``, its ground is taken as rising
+    towards them by ``rate`` rad/s, so the foot's reference turns the rest of
+    its sole down onto the ground."""
+    if rate <= 0.0:
+        return
+    if fz < touch_n:
+        es.airborne, es.edge = True, (0, 0)
+        return
+    if es.airborne and fz >= latch_n and cop is not None:
+        es.airborne, es.t = False, 0.0
+        es.edge = sole_edge(cop, sole_x, sole_y) if landing else (0, 0)
+    if es.edge == (0, 0) or cop is None:
+        return
+    es.t += dt
+    cx, cy = sole_edge(cop, sole_x, sole_y)
+    ex, ey = es.edge
+    es.edge = ex, ey = (ex if cx == ex else 0), (ey if cy == ey else 0)
+    if (ex == 0 and ey == 0) or es.t > t_max:
+        es.edge = (0, 0)
+        return
+    gx, gy = ex * rate * dt, ey * rate * dt
+    c, s = math.cos(yaw), math.sin(yaw)
+    grad[0] += c * gx - s * gy
+    grad[1] += s * gx + c * gy
+    norm = math.hypot(grad[0], grad[1])
+    if norm > MAX_GRADIENT:
+        grad *= MAX_GRADIENT / norm
+
+
+def landing_window(st: GroundSlopeState, support: str, swing_progress: float | None) -> tuple[bool, bool]:
+    """Whether the pattern lands the (right, left) foot now: the swing foot from
+    :data:`LANDING_FROM` through its swing, and in double support the foot that
+    swung last. Records the swing foot in ``st``."""
+    if support in ("right", "left"):
+        st.last_swing = "l" if support == "right" else "r"
+        late = swing_progress is not None and swing_progress >= LANDING_FROM
+        return (late and st.last_swing == "r", late and st.last_swing == "l")
+    return (st.last_swing == "r", st.last_swing == "l")
 
 
 def ground_slope_step(

@@ -7,11 +7,15 @@ import numpy as np
 import pytest
 
 from controller.estimation.ground_slope import (
+    EdgeSearch,
     GroundSlopeState,
+    edge_search_step,
     flat_contact,
     gradient_of_normal,
     ground_slope_step,
+    landing_window,
     rotate_gradient,
+    sole_edge,
     tilt_of_gradient,
 )
 from controller.estimation.landing import LandingState, landing_step
@@ -92,6 +96,84 @@ def test_the_estimate_is_clamped():
     for _ in range(2000):
         ground_slope_step(st, "double", n, n, 0.3, DT)
     assert math.degrees(math.atan(math.hypot(*st.r))) == pytest.approx(10.0, abs=1e-6)
+
+
+def test_sole_edge_names_the_edges_a_cop_is_on():
+    assert sole_edge(np.array([0.0, 0.0]), SOLE_X, SOLE_Y) == (0, 0)
+    assert sole_edge(np.array([0.125, 0.0]), SOLE_X, SOLE_Y) == (1, 0)  # toe
+    assert sole_edge(np.array([-0.085, -0.05]), SOLE_X, SOLE_Y) == (-1, -1)  # heel, right side
+    assert sole_edge(np.array([0.0, 0.07]), SOLE_X, SOLE_Y) == (0, 1)  # beyond the left edge
+    assert sole_edge(np.array([0.0, 0.044]), SOLE_X, SOLE_Y) == (0, 0)  # 11 mm inside
+
+
+def _search(cops, fz=200.0, yaw=0.0, rate=0.3, t_max=0.3, airborne=True, landing=True):
+    """Run an edge search over a sequence of CoPs (None: in the air), the
+    pattern landing the foot (``landing``); the gradients."""
+    es, grad = EdgeSearch(airborne=airborne), np.zeros(2)
+    out = []
+    for cop in cops:
+        f = 0.0 if cop is None else fz
+        edge_search_step(es, grad, f, None if cop is None else np.array(cop), yaw, rate, t_max, 50.0, 40.0,
+                         SOLE_X, SOLE_Y, DT, landing)  # fmt: skip
+        out.append(grad.copy())
+    return np.array(out), es
+
+
+def test_a_foot_landing_on_its_left_edge_takes_the_ground_as_rising_to_the_left():
+    n = 20
+    g, es = _search([None] * 3 + [(0.0, 0.05)] * n)
+    # the landing is read at the first loaded tick, and the estimate turns at the rate from then
+    assert g[2] == pytest.approx([0.0, 0.0])
+    assert g[-1] == pytest.approx([0.0, 0.3 * DT * n], abs=1e-12)
+    assert es.edge == (0, 1)
+    # a heel landing: the ground is higher behind
+    g, _ = _search([None, (-0.085, 0.0), (-0.085, 0.0)])
+    assert g[-1] == pytest.approx([-0.3 * DT * 2, 0.0], abs=1e-12)
+
+
+def test_the_search_stops_when_the_sole_lies_flat_or_after_its_time():
+    g, es = _search([None] + [(0.0, 0.05)] * 10 + [(0.0, 0.0)] + [(0.0, 0.05)] * 10)
+    # once the CoP left the edge the search is over, even if it comes back there
+    assert g[-1] == pytest.approx(g[10]) and es.edge == (0, 0)
+    assert g[10][1] == pytest.approx(0.3 * DT * 10)
+    g, es = _search([None] + [(0.125, 0.0)] * 200, t_max=0.3)
+    assert g[-1][0] == pytest.approx(0.3 * 0.3, abs=0.3 * DT)  # 0.3 s at 0.3 rad/s
+    assert es.edge == (0, 0)
+
+
+def test_no_search_without_a_landing_or_when_off():
+    # standing on an edge without having been in the air (a push, a weight shift)
+    g, _ = _search([(0.0, 0.05)] * 20, airborne=False)
+    assert not g.any()
+    g, _ = _search([None] + [(0.0, 0.05)] * 20, rate=0.0)
+    assert not g.any()
+    # a landing in the middle of the sole: nothing to search
+    g, es = _search([None] + [(0.02, 0.0)] * 5 + [(0.0, 0.05)] * 5)
+    assert not g.any() and es.edge == (0, 0)
+    # a foot lifting off whose force dips under the touchdown force for 10 ms:
+    # the pattern does not land it
+    g, es = _search([(0.0, 0.0)] + [None] * 2 + [(0.0, 0.05)] * 5, airborne=False, landing=False)
+    assert not g.any() and es.edge == (0, 0)
+
+
+def test_a_landing_foot_that_bounces_is_read_again():
+    g, _ = _search([None] + [(0.0, 0.05)] * 4 + [None] * 3 + [(0.0, 0.05)] * 4)
+    assert g[-1] == pytest.approx([0.0, 0.3 * DT * 8], abs=1e-12)
+
+
+def test_the_landing_window_is_the_late_swing_and_the_double_support_after_it():
+    st = GroundSlopeState()
+    assert landing_window(st, "double", None) == (False, False)  # standing: no swing yet
+    assert landing_window(st, "right", 0.2) == (False, False)  # the left foot lifts off
+    assert landing_window(st, "right", 0.6) == (False, True)  # ... and comes down
+    assert landing_window(st, "double", None) == (False, True)
+    assert landing_window(st, "left", 0.9) == (True, False)
+
+
+def test_the_search_turns_with_the_foot():
+    # a foot turned 90 deg left, landing on its left edge: the ground rises along -x
+    g, _ = _search([None] + [(0.0, 0.05)] * 10, yaw=math.pi / 2)
+    assert g[-1] == pytest.approx([-0.3 * DT * 10, 0.0], abs=1e-12)
 
 
 def _swing(rise, start_ground=0.0, support_ground=0.0, n=160):

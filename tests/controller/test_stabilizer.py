@@ -317,3 +317,32 @@ def test_a_tick_split_at_the_command_is_the_same_tick(kin):
         if not states or states[-1] != whole.state:
             states.append(whole.state)
     assert states == ["calibrating", "standing", "walking"], states
+
+
+def _pavement_across(kin, edge_search_rate: float):
+    """9 steps of the flat pavement pattern onto 5 degrees across (tuning seed 0); the truth at the end."""
+    from dataclasses import replace
+
+    cfg = Config()
+    lp = replace(cfg.controller.landing, edge_search_rate=edge_search_rate)
+    cfg = replace(cfg, sim=replace(cfg.sim, terrain="cross:5", seed=0), controller=replace(cfg.controller, landing=lp))
+    core, emu = Core(cfg, kin), Emulator(cfg.sim)
+    closed_loop(core, emu, 3.0, until=lambda c: c.state == "standing")
+    core.request_start("pavement", None, None, {"steps": 9})
+    closed_loop(core, emu, 30.0, until=lambda c: c.state == "walking")
+    tr = closed_loop(core, emu, core.pattern.duration + 1.0, until=lambda c: c.state == "fallen")
+    return core, tr
+
+
+@pytest.mark.integration
+def test_the_edge_search_lays_a_landing_foot_on_a_sideways_slope(kin):
+    """Issue 19: 5 degrees across, the first foot onto the slope lands flat on
+    its uphill edge and, turned by eq. (14) alone, rolls the body with it in
+    single support (docs/equations.md); with the edge search
+    (controller/estimation/ground_slope.py) it lies on the slope before then.
+    Tuning seed 0: the robot falls without it and walks with it."""
+    core, tr = _pavement_across(kin, 0.0)
+    assert core.state == "fallen", "walked without the edge search: the test no longer shows what it is for"
+    core, tr = _pavement_across(kin, 0.3)
+    assert core.state == "standing", core.reason
+    assert tr.base_pos[0] > 1.5 and tr.base_pos[2] > 0.8

@@ -73,17 +73,21 @@ def test_pavement_pattern_on_a_slope():
 
 
 def test_pavement_pattern_beyond_the_papers_ground():
-    """Issue 19: the flat pavement pattern walked up and down a 5 degree slope
-    and over +-2 cm paving tiles (tuning seed 3, the runs at once). Down 5
+    """Issue 19: the flat pavement pattern walked up and down a 5 degree slope,
+    over +-2 cm paving tiles (tuning seed 3) and across a 5 degree slope
+    (tuning seed 0), the runs at once. Down 5
     degrees needs soles that meet a crease as soles do (the model's rails,
     simrobot/models/hrp4c_like/generate.py): with the box sole it had, the
     robot walked 0 of 5 on seeds 0-4 in-process. Up 5 degrees the
     ground-inclination estimate (`slope_t`, controller/estimation/ground_slope.py)
     carries most seeds: on seeds 0-4 in-process 5 walk with it and 2 without
-    (this seed walks either way)."""
-    grounds = ("slope:5", "slope:-5", "rough:0.02:3")
-    results = run_together([["--scenario", "pavement", "--terrain", t, "--seed", "3"] for t in grounds])
-    for terrain, d in zip(grounds, results):
+    (this seed walks either way). Across 5 degrees the edge search
+    (`edge_search_rate`, the same module) lays each landing foot on the slope:
+    tuning seed 0 walks with it and falls without it
+    (tests/controller/test_stabilizer.py shows both)."""
+    grounds = (("slope:5", 3), ("slope:-5", 3), ("rough:0.02:3", 3), ("cross:5", 0))
+    results = run_together([["--scenario", "pavement", "--terrain", t, "--seed", str(s)] for t, s in grounds])
+    for (terrain, _seed), d in zip(grounds, results):
         assert d["terrain"] == terrain, d
         assert d["ok"] and not d["fell"] and d["steps_completed"] >= 15, d
         assert d["distance_m"] > 2.5, d
