@@ -421,7 +421,8 @@ class Stabilizer:
             n_r = fm.rot_r[:, 2] if flat_r else None
             n_l = fm.rot_l[:, 2] if flat_l else None
             ground_slope_step(st.slope, support, n_r, n_l, lp.slope_t, self.h)
-            if lp.edge_search_rate > 0.0 and not at_rest:
+            # (it turns the ground estimate: nothing to turn with slope_t = 0)
+            if lp.edge_search_rate > 0.0 and lp.slope_t > 0.0 and not at_rest:
                 # a landing foot on an edge of its sole: the ground is higher there
                 land_r, land_l = landing_window(st.slope, support, ref.swing)
                 for es, grad, f, cop, R, landing in (

@@ -139,7 +139,7 @@ class LandingParams:
     edge_search_rate: float = 0.3
     """The edge search (liptrack's addition, controller/estimation/ground_slope.py):
     how fast a landing foot that came down on an edge of its sole turns its
-    ground estimate towards that edge, rad/s (0: off)."""
+    ground estimate towards that edge, rad/s (0: off; off too with ``slope_t`` 0)."""
     edge_search_s: float = 0.3
     """Longest edge search after a landing, s."""
     edge_search_n: float = 50.0
