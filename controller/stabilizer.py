@@ -421,16 +421,16 @@ class Stabilizer:
             n_r = fm.rot_r[:, 2] if flat_r else None
             n_l = fm.rot_l[:, 2] if flat_l else None
             ground_slope_step(st.slope, support, n_r, n_l, lp.slope_t, self.h)
-            # (it turns the ground estimate: nothing to turn with slope_t = 0)
             if lp.edge_search_rate > 0.0 and lp.slope_t > 0.0 and not at_rest:
                 # a landing foot on an edge of its sole: the ground is higher there
+                # (it turns the ground estimate, so none with slope_t = 0)
                 land_r, land_l = landing_window(st.slope, support, ref.swing)
                 for es, grad, f, cop, R, landing in (
                     (st.slope.search_r, st.slope.r, f_r, cop_r, fm.rot_r, land_r),
                     (st.slope.search_l, st.slope.l, f_l, cop_l, fm.rot_l, land_l),
                 ):
                     edge_search_step(
-                        es, grad, float(f[2]), cop, math.atan2(R[1, 0], R[0, 0]), lp.edge_search_rate,
+                        es, grad, float(f[2]), cop, R, lp.edge_search_rate,
                         lp.edge_search_s, lp.edge_search_n, touch, SOLE_X, SOLE_Y, self.h, landing,
                     )  # fmt: skip
             dyaw = G_d.yaw - G_m.yaw  # measured world -> pattern world

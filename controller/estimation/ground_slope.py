@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from liptrack.maths.rotations import yaw_of
+
 MIN_LOAD_SHARE = 0.3
 """A foot measures the ground only above this share of the body's weight."""
 COP_MARGIN_M = 0.025
@@ -124,10 +126,7 @@ def on_edge(fz: float, cop: np.ndarray | None, min_n: float, sole_x: tuple, sole
     its sole rather than flat: its centre of pressure ``cop`` (m, sole frame)
     is within :data:`EDGE_MARGIN_M` of an edge of the sole rectangle ``sole_x``
     x ``sole_y`` (m), or beyond it."""
-    if cop is None or fz < min_n:
-        return False
-    m = EDGE_MARGIN_M
-    return not (sole_x[0] + m < cop[0] < sole_x[1] - m and sole_y[0] + m < cop[1] < sole_y[1] - m)
+    return cop is not None and fz >= min_n and sole_edge(cop, sole_x, sole_y) != (0, 0)
 
 
 def sole_edge(cop: np.ndarray, sole_x: tuple, sole_y: tuple, margin: float = EDGE_MARGIN_M) -> tuple[int, int]:
@@ -144,7 +143,7 @@ def edge_search_step(
     grad: np.ndarray,
     fz: float,
     cop: np.ndarray | None,
-    yaw: float,
+    rot_sole_to_world: np.ndarray,
     rate: float,
     t_max: float,
     latch_n: float,
@@ -158,8 +157,9 @@ def edge_search_step(
     foot's ground gradient, measured world frame) in place.
 
     ``fz``: the foot's vertical force, N; ``cop``: its centre of pressure (m,
-    sole frame; None without contact); ``yaw``: the sole's yaw in the measured
-    world frame, rad; ``rate``: how fast the estimate turns, rad/s (0: off);
+    sole frame; None without contact); ``rot_sole_to_world``: the sole's
+    rotation in the measured world frame (its yaw turns the edge into a
+    gradient); ``rate``: how fast the estimate turns, rad/s (0: off);
     ``t_max``: longest search, s; ``latch_n``: the load at which a landing is
     read, N; ``touch_n``: below it the foot is in the air, N.
 
@@ -186,10 +186,12 @@ def edge_search_step(
     if (ex == 0 and ey == 0) or es.t > t_max:
         es.edge = (0, 0)
         return
-    gx, gy = ex * rate * dt, ey * rate * dt
-    c, s = math.cos(yaw), math.sin(yaw)
-    grad[0] += c * gx - s * gy
-    grad[1] += s * gx + c * gy
+    grad += rotate_gradient(np.array([ex * rate * dt, ey * rate * dt]), yaw_of(rot_sole_to_world))
+    _clamp(grad)
+
+
+def _clamp(grad: np.ndarray) -> None:
+    """Limit a gradient to :data:`MAX_GRADIENT`, in place."""
     norm = math.hypot(grad[0], grad[1])
     if norm > MAX_GRADIENT:
         grad *= MAX_GRADIENT / norm
@@ -235,8 +237,6 @@ def ground_slope_step(
         sup = st.r if support == "right" else st.l
         if sw_n is None:  # in the air: expect the support foot's ground
             sw += min(1.0, dt / SWING_T_S) * (sup - sw)
-    for g in (st.r, st.l):
-        norm = math.hypot(g[0], g[1])
-        if norm > MAX_GRADIENT:
-            g *= MAX_GRADIENT / norm
+    _clamp(st.r)
+    _clamp(st.l)
     return st

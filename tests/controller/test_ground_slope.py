@@ -113,7 +113,7 @@ def _search(cops, fz=200.0, yaw=0.0, rate=0.3, t_max=0.3, airborne=True, landing
     out = []
     for cop in cops:
         f = 0.0 if cop is None else fz
-        edge_search_step(es, grad, f, None if cop is None else np.array(cop), yaw, rate, t_max, 50.0, 40.0,
+        edge_search_step(es, grad, f, None if cop is None else np.array(cop), rot_z(yaw), rate, t_max, 50.0, 40.0,
                          SOLE_X, SOLE_Y, DT, landing)  # fmt: skip
         out.append(grad.copy())
     return np.array(out), es
