@@ -37,6 +37,14 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", metavar="FILE.mcap", help="record the session to this MCAP file")
     p.add_argument("--steps", type=int, help="number of steps of the walking pattern")
     p.add_argument(
+        "--gait",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="walking-pattern parameter before the start, e.g. --gait double_support_ratio=0.3 "
+        "(repeatable; names: " + ", ".join(_gait_names()) + ")",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -47,6 +55,48 @@ def _run_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("-v", "--verbose", action="count", default=0)
     p.set_defaults(func=_run_run, quiet=True)
+
+
+def _gait_names() -> list[str]:
+    """The numeric fields of the walking pattern's GaitParams (what --gait accepts)."""
+    from dataclasses import fields
+
+    from controller.motion.footsteps import GaitParams
+
+    return [f.name for f in fields(GaitParams) if f.type in ("float", "int", float, int)]
+
+
+def parse_gait(items: list[str], scenario: str, steps: int | None = None) -> dict[str, float]:
+    """``--gait NAME=VALUE`` items (and ``--steps``) as the pattern's overrides,
+    checked against the scenario's gait (unknown names, values out of range:
+    ValueError naming them)."""
+    from dataclasses import replace
+
+    from controller.motion.pattern import BUILTIN_GAITS
+
+    names = _gait_names()
+    out: dict[str, float] = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError(f"--gait {it!r}: expected NAME=VALUE")
+        k, v = (x.strip() for x in it.split("=", 1))
+        if k not in names:
+            raise ValueError(f"--gait {k}: unknown pattern parameter; accepted: {', '.join(names)}")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise ValueError(f"--gait {k}: expected a number, got {v!r}") from None
+    if steps is not None:
+        if "steps" in out:
+            raise ValueError("give the number of steps once (--steps or --gait steps=N)")
+        out["steps"] = float(steps)
+    if out:
+        typed = {k: int(v) if k == "steps" else v for k, v in out.items()}
+        try:
+            replace(BUILTIN_GAITS[scenario], **typed).validate()
+        except ValueError as e:
+            raise ValueError(f"--gait: {e}") from None
+    return out
 
 
 def parse_set(items: list[str]) -> dict[str, object]:
@@ -75,6 +125,7 @@ def _run_run(args: argparse.Namespace) -> int:
         parse_terrain(args.terrain)
         pushes = [parse_push(s) for s in args.push]
         gains = parse_set(args.set)
+        overrides = parse_gait(args.gait, args.scenario, args.steps)
     except ValueError as e:
         print(f"liptrack run: {e}", file=sys.stderr)
         return 2
@@ -88,7 +139,7 @@ def _run_run(args: argparse.Namespace) -> int:
         duration=args.duration,
         record=args.record,
         config=args.config,
-        overrides={"steps": args.steps} if args.steps else {},
+        overrides=overrides,
         gains=gains,
         quiet=args.verbose == 0,
     )

@@ -167,3 +167,28 @@ def test_pattern_worker_generates_into_the_cache_in_a_child_process(tmp_path, mo
     assert p.name == "stand" and p.meta["gait"]["end_s"] == 0.5
     with pytest.raises(RuntimeError, match="unknown pattern"):
         generate_into_cache("jog", 0.005, {})
+
+
+def test_run_gait_overrides_are_checked_before_anything_starts():
+    """``liptrack run --gait NAME=VALUE``: the pattern's parameters, numbers
+    only, checked against the scenario's gait; --steps merges in once."""
+    from liptrack.cli.run import parse_gait
+
+    ov = parse_gait(["double_support_ratio=0.3", "com_height = 0.82"], "pavement", steps=4)
+    assert ov == {"double_support_ratio": 0.3, "com_height": 0.82, "steps": 4.0}
+    assert parse_gait([], "walk") == {}
+    with pytest.raises(ValueError, match="unknown pattern parameter; accepted: step_length"):
+        parse_gait(["first=1"], "walk")  # a side, not a number: not accepted
+    with pytest.raises(ValueError, match="double_support_ratio: must be in"):
+        parse_gait(["double_support_ratio=0.9"], "walk")
+    with pytest.raises(ValueError, match="once"):
+        parse_gait(["steps=2"], "walk", steps=3)
+    with pytest.raises(ValueError, match="expected a number"):
+        parse_gait(["step_period=slow"], "walk")
+    with pytest.raises(ValueError, match="expected NAME=VALUE"):
+        parse_gait(["step_period"], "walk")
+    # the CLI refuses with exit code 2 and the reason, before starting any process
+    r = subprocess.run(
+        [sys.executable, "-m", "liptrack", "run", "--gait", "com_height=2"], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2 and "com_height: must be in [0.6, 1.0] m" in r.stderr
