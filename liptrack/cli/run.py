@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from liptrack.cliargs import add_common, config_from_args, stop_on_signals
@@ -83,9 +84,12 @@ def parse_gait(items: list[str], scenario: str, steps: int | None = None) -> dic
         if k not in names:
             raise ValueError(f"--gait {k}: unknown pattern parameter; accepted: {', '.join(names)}")
         try:
-            out[k] = float(v)
+            x = float(v)
         except ValueError:
             raise ValueError(f"--gait {k}: expected a number, got {v!r}") from None
+        if not math.isfinite(x) or (k == "steps" and x != int(x)):
+            raise ValueError(f"--gait {k}: expected a finite {'whole ' if k == 'steps' else ''}number, got {v!r}")
+        out[k] = x
     if steps is not None:
         if "steps" in out:
             raise ValueError("give the number of steps once (--steps or --gait steps=N)")

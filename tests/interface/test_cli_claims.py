@@ -187,6 +187,10 @@ def test_run_gait_overrides_are_checked_before_anything_starts():
         parse_gait(["step_period=slow"], "walk")
     with pytest.raises(ValueError, match="expected NAME=VALUE"):
         parse_gait(["step_period"], "walk")
+    with pytest.raises(ValueError, match="finite number"):
+        parse_gait(["zmp_offset_x=nan"], "walk")  # a field without a range check
+    with pytest.raises(ValueError, match="finite whole number"):
+        parse_gait(["steps=2.5"], "walk")
     # the CLI refuses with exit code 2 and the reason, before starting any process
     r = subprocess.run(
         [sys.executable, "-m", "liptrack", "run", "--gait", "com_height=2"], capture_output=True, text=True, timeout=60
