@@ -28,7 +28,6 @@ import queue
 import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +36,7 @@ import numpy as np
 import zenoh
 
 from controller.motion.kinematics import Kinematics
-from controller.motion.pattern import SUPPORT_NAMES, Pattern
+from controller.motion.pattern import SUPPORT_NAMES, Pattern, gait_overrides
 from controller.motion.pattern_info import pattern_info
 from controller.motion.pattern_io import PatternFileError, builtin_cached, load_csv
 from controller.motion.pattern_worker import ensure_cached
@@ -182,25 +181,7 @@ class Core:
             self.queued = ("file", pat.prepare())
             self.queued_name = pat.name
             return f"pattern {pat.name} ({pat.duration:.1f} s) queued"
-        from controller.motion.pattern import BUILTIN
-
-        if name not in BUILTIN:
-            raise ValueError(f"unknown pattern {name!r}; built-in: {', '.join(BUILTIN)}")
-        ov = dict(overrides or {})
-        if "steps" in ov:
-            ov["steps"] = int(ov["steps"])
-        from controller.motion.footsteps import GaitParams
-
-        allowed = {f for f in GaitParams.__dataclass_fields__}
-        bad = [k for k in ov if k not in allowed]
-        if bad:
-            raise ValueError(f"unknown pattern parameter(s): {', '.join(bad)}")
-        try:
-            from controller.motion.pattern import BUILTIN_GAITS
-
-            replace(BUILTIN_GAITS[name], **ov).validate()
-        except ValueError as e:
-            raise ValueError(f"pattern parameters: {e}") from None
+        ov = gait_overrides(name, overrides)
         self.queued = self.executor.submit(self._generate, name, ov)
         self.queued_name = name
         return f"pattern {name} queued"

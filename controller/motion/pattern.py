@@ -407,6 +407,25 @@ BUILTIN_GAITS: dict[str, GaitParams] = {
 }
 
 
+def gait_overrides(name: str, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    """The overrides of built-in pattern ``name``'s gait, checked and typed
+    (``steps`` as an int): ValueError for an unknown pattern, an unknown
+    parameter or a value out of range (:meth:`GaitParams.validate`), naming it."""
+    if name not in BUILTIN:
+        raise ValueError(f"unknown pattern {name!r}; built-in: {', '.join(BUILTIN)}")
+    ov = dict(overrides or {})
+    if "steps" in ov:
+        ov["steps"] = int(ov["steps"])
+    bad = [k for k in ov if k not in GaitParams.__dataclass_fields__]
+    if bad:
+        raise ValueError(f"unknown pattern parameter(s): {', '.join(bad)}")
+    try:
+        replace(BUILTIN_GAITS[name], **ov).validate()
+    except ValueError as e:
+        raise ValueError(f"pattern parameters: {e}") from None
+    return ov
+
+
 def builtin(
     name: str, kin: Kinematics, dt: float = 0.005, duration_s: float | None = None, **overrides: Any
 ) -> Pattern:

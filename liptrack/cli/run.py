@@ -69,11 +69,9 @@ def _gait_names() -> list[str]:
 
 def parse_gait(items: list[str], scenario: str, steps: int | None = None) -> dict[str, float]:
     """``--gait NAME=VALUE`` items (and ``--steps``) as the pattern's overrides,
-    checked against the scenario's gait (unknown names, values out of range:
-    ValueError naming them)."""
-    from dataclasses import replace
-
-    from controller.motion.pattern import BUILTIN_GAITS
+    checked against the scenario's gait as the controller checks a start
+    (:func:`controller.motion.pattern.gait_overrides`): ValueError naming the field."""
+    from controller.motion.pattern import gait_overrides
 
     names = _gait_names()
     out: dict[str, float] = {}
@@ -94,12 +92,10 @@ def parse_gait(items: list[str], scenario: str, steps: int | None = None) -> dic
         if "steps" in out:
             raise ValueError("give the number of steps once (--steps or --gait steps=N)")
         out["steps"] = float(steps)
-    if out:
-        typed = {k: int(v) if k == "steps" else v for k, v in out.items()}
-        try:
-            replace(BUILTIN_GAITS[scenario], **typed).validate()
-        except ValueError as e:
-            raise ValueError(f"--gait: {e}") from None
+    try:
+        gait_overrides(scenario, out)  # the controller's own check
+    except ValueError as e:
+        raise ValueError(f"--gait: {e}") from None
     return out
 
 
