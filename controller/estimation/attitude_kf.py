@@ -149,8 +149,8 @@ def attitude_update(
     ``at_rest``: the body is known to be still (trust the accelerometer).
     H = [[h]x, 0] with h = R^T up, the predicted direction of the reading.
     """
-    a = np.asarray(accel, dtype=float)
-    na = math.sqrt(float(a @ a))
+    a0, a1, a2 = (float(x) for x in accel)
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if na < 0.2 * G or na > 3.0 * G:
         return state  # free fall or a hard impact: no information on "up"
     ux, uy, uz = 0.0, 0.0, G
@@ -163,8 +163,8 @@ def attitude_update(
     ux, uy, uz = ux / nu, uy / nu, uz / nu
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
     h0, h1, h2 = r00 * ux + r10 * uy + r20 * uz, r01 * ux + r11 * uy + r21 * uz, r02 * ux + r12 * uy + r22 * uz
-    h = np.array([h0, h1, h2])  # R^T up
-    y = a / na
+    # h = R^T up, the predicted reading's direction; y - h its innovation
+    innov = np.array([a0 / na - h0, a1 / na - h1, a2 / na - h2])
     Sk = np.array([[0.0, -h2, h1], [h2, 0.0, -h0], [-h1, h0, 0.0]])  # [h]x
     base = params.accel_dir_noise_rest if at_rest else params.accel_dir_noise
     sigma = base + params.accel_dyn_gain * abs(na / G - 1.0)
@@ -176,17 +176,32 @@ def attitude_update(
     S[1, 1] += s2
     S[2, 2] += s2
     K = PHt @ inv3(S)
-    dx = K @ (y - h)
-    R_new = _orthonormalize(R @ exp_so3(dx[:3]))
+    dx = K @ innov
+    R_new = _turned_orthonormal(((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), dx[:3].tolist())
     Pn = P - K @ PHt.T  # (I - K H) P
     Pn += Pn.T  # symmetric again
     Pn *= 0.5
     return AttitudeState(R_new, state.bias + dx[3:], Pn)
 
 
-def _orthonormalize(R: np.ndarray) -> np.ndarray:
-    """Nearest rotation to an almost-orthonormal R (one Gram-Schmidt pass)."""
-    (a0, b0, _), (a1, b1, _), (a2, b2, _) = R.tolist()
+def _turned_orthonormal(R: tuple, w: list[float]) -> np.ndarray:
+    """The rotation nearest to R exp([w]x) (one Gram-Schmidt pass), in scalar
+    arithmetic: R's rows as tuples, w a rotation vector (rad). Gram-Schmidt
+    needs only the product's first two columns."""
+    x, y, z = w
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-18:
+        sa, sb = 1.0, 0.5
+    else:
+        th = math.sqrt(th2)
+        sa = math.sin(th) / th
+        sb = (1.0 - math.cos(th)) / th2
+    # exp([w]x)'s first two columns (Rodrigues, as exp_so3)
+    e00, e10, e20 = 1.0 - sb * (y * y + z * z), sb * x * y + sa * z, sb * x * z - sa * y
+    e01, e11, e21 = sb * x * y - sa * z, 1.0 - sb * (x * x + z * z), sb * y * z + sa * x
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    a0, a1, a2 = r00 * e00 + r01 * e10 + r02 * e20, r10 * e00 + r11 * e10 + r12 * e20, r20 * e00 + r21 * e10 + r22 * e20
+    b0, b1, b2 = r00 * e01 + r01 * e11 + r02 * e21, r10 * e01 + r11 * e11 + r12 * e21, r20 * e01 + r21 * e11 + r22 * e21
     n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     x0, x1, x2 = a0 / n, a1 / n, a2 / n
     d = x0 * b0 + x1 * b1 + x2 * b2

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from liptrack import wire
-from liptrack.maths.rotations import matrix_to_quat, rot_x, rot_y
+from liptrack.maths.rotations import matrix_to_quat
 
 ROBOT_XML = Path(__file__).resolve().parents[2] / "simrobot" / "models" / "hrp4c_like" / "robot.xml"
 
@@ -192,6 +192,9 @@ class Kinematics:
             self._shank = float(np.linalg.norm(ankle - knee))
             S = d.oMf[fid]
             self._ankle_to_sole[side] = S.rotation.T @ (ankle - S.translation)
+        # the same as plain floats, for the closed-form IK's scalar arithmetic
+        self._hip_l = {k: [float(x) for x in v] for k, v in self._hip.items()}
+        self._a2s_l = {k: [float(x) for x in v] for k, v in self._ankle_to_sole.items()}
 
     def ik_analytic(self, target: Frames, joints_init: np.ndarray) -> tuple[np.ndarray, bool]:
         """Closed-form IK of both legs (hip yaw-roll-pitch, knee, ankle pitch-roll,
@@ -206,33 +209,70 @@ class Kinematics:
         if not hasattr(self, "_hip"):
             self._leg_geometry()
         joints = np.array(joints_init, dtype=float)
-        Rb, pb = target.rot_b, target.p_b
+        # scalar arithmetic on nested lists: a 3x3 product in numpy costs a
+        # microsecond of call overhead, more than its 45 flops in Python
+        (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = target.rot_b.tolist()
+        pb0, pb1, pb2 = target.p_b.tolist()
         A, Bl = self._thigh, self._shank
+        cmax = (A + Bl) * (1.0 - 1e-9)
+        cmin = abs(A - Bl) + 1e-6
         out_of_reach = False
-        for side, sl, ps, Rf in (("r", LEG_R, target.p_r, target.rot_r), ("l", LEG_L, target.p_l, target.rot_l)):
-            hip = pb + Rb @ self._hip[side]
-            ankle = ps + Rf @ self._ankle_to_sole[side]
-            r = Rf.T @ (hip - ankle)
-            C = float(np.sqrt(r @ r))
-            cmax = (A + Bl) * (1.0 - 1e-9)
-            cmin = abs(A - Bl) + 1e-6
+        for sl, hip_b, a_s, ps, Rf in (
+            (LEG_R, self._hip_l["r"], self._a2s_l["r"], target.p_r, target.rot_r),
+            (LEG_L, self._hip_l["l"], self._a2s_l["l"], target.p_l, target.rot_l),
+        ):
+            (f00, f01, f02), (f10, f11, f12), (f20, f21, f22) = Rf.tolist()
+            h0, h1, h2 = hip_b
+            a0, a1, a2 = a_s
+            p0, p1, p2 = ps.tolist()
+            # hip - ankle (world), then in the foot frame: r = Rf^T (hip - ankle)
+            d0 = pb0 + b00 * h0 + b01 * h1 + b02 * h2 - (p0 + f00 * a0 + f01 * a1 + f02 * a2)
+            d1 = pb1 + b10 * h0 + b11 * h1 + b12 * h2 - (p1 + f10 * a0 + f11 * a1 + f12 * a2)
+            d2 = pb2 + b20 * h0 + b21 * h1 + b22 * h2 - (p2 + f20 * a0 + f21 * a1 + f22 * a2)
+            r0 = f00 * d0 + f10 * d1 + f20 * d2
+            r1 = f01 * d0 + f11 * d1 + f21 * d2
+            r2 = f02 * d0 + f12 * d1 + f22 * d2
+            C = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
             if not cmin <= C <= cmax:
                 out_of_reach = True
                 C = min(max(C, cmin), cmax)
             c5 = (A * A + Bl * Bl - C * C) / (2.0 * A * Bl)
             knee = math.pi - math.acos(min(1.0, max(-1.0, c5)))
             alpha = math.asin(min(1.0, max(-1.0, A * math.sin(math.pi - knee) / C)))
-            ankle_roll = math.atan2(r[1], r[2])
-            ankle_pitch = -math.atan2(r[0], math.copysign(1.0, r[2]) * math.hypot(r[1], r[2])) - alpha
-            R = Rb.T @ Rf @ rot_x(-ankle_roll) @ rot_y(-(knee + ankle_pitch))
-            hip_yaw = math.atan2(-R[0, 1], R[1, 1])
+            ankle_roll = math.atan2(r1, r2)
+            ankle_pitch = -math.atan2(r0, math.copysign(1.0, r2) * math.hypot(r1, r2)) - alpha
+            # R = Rb^T Rf Rx(-ankle_roll) Ry(-(knee + ankle_pitch)); only the
+            # entries the hip angles need
+            m01 = b00 * f01 + b10 * f11 + b20 * f21
+            m02 = b00 * f02 + b10 * f12 + b20 * f22
+            m11 = b01 * f01 + b11 * f11 + b21 * f21
+            m12 = b01 * f02 + b11 * f12 + b21 * f22
+            m20 = b02 * f00 + b12 * f10 + b22 * f20
+            m21 = b02 * f01 + b12 * f11 + b22 * f21
+            m22 = b02 * f02 + b12 * f12 + b22 * f22
+            cx, sx = math.cos(-ankle_roll), math.sin(-ankle_roll)
+            th = -(knee + ankle_pitch)
+            cy, sy = math.cos(th), math.sin(th)
+            n01 = m01 * cx + m02 * sx
+            n11 = m11 * cx + m12 * sx
+            n21 = m21 * cx + m22 * sx
+            p22 = -m21 * sx + m22 * cx
+            n20 = m20 * cy - p22 * sy
+            n22 = m20 * sy + p22 * cy
+            hip_yaw = math.atan2(-n01, n11)
             cz, sz = math.cos(hip_yaw), math.sin(hip_yaw)
-            hip_roll = math.atan2(R[2, 1], -R[0, 1] * sz + R[1, 1] * cz)
-            hip_pitch = math.atan2(-R[2, 0], R[2, 2])
+            hip_roll = math.atan2(n21, -n01 * sz + n11 * cz)
+            hip_pitch = math.atan2(-n20, n22)
             joints[sl] = (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
-        Rw = Rb.T @ target.rot_c  # = Rz(yaw) Ry(pitch) Rx(roll)
-        pitch = math.atan2(-Rw[2, 0], math.hypot(Rw[2, 1], Rw[2, 2]))
-        joints[WAIST] = (math.atan2(Rw[1, 0], Rw[0, 0]), pitch, math.atan2(Rw[2, 1], Rw[2, 2]))
+        # Rw = Rb^T R_chest = Rz(yaw) Ry(pitch) Rx(roll)
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = target.rot_c.tolist()
+        w00 = b00 * c00 + b10 * c10 + b20 * c20
+        w10 = b01 * c00 + b11 * c10 + b21 * c20
+        w20 = b02 * c00 + b12 * c10 + b22 * c20
+        w21 = b02 * c01 + b12 * c11 + b22 * c21
+        w22 = b02 * c02 + b12 * c12 + b22 * c22
+        pitch = math.atan2(-w20, math.hypot(w21, w22))
+        joints[WAIST] = (math.atan2(w10, w00), pitch, math.atan2(w21, w22))
         if not hasattr(self, "_ik_lo"):
             self._ik_lo, self._ik_hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
             self._ik_lo_e, self._ik_hi_e = self._ik_lo - 1e-12, self._ik_hi + 1e-12
