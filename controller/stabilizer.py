@@ -302,10 +302,15 @@ class Stabilizer:
         # ---- 1. estimation --------------------------------------------------
         fr = ref.frames
         G_d = ground_frame(ref.support, fr.p_r, fr.rot_r, fr.p_l, fr.rot_l)
-        acc_ref = self.omega**2 * (
-            G_d.to_local(ref.com)[:2] - G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
+        # the reference in its own ground frame
+        c_ref = G_d.to_local(ref.com)[:2]
+        cd_ref = G_d.vec_to_local(np.array([ref.com_vel[0], ref.com_vel[1], 0.0]))[:2]
+        p_ref = G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
+        acc_ref = self.omega**2 * (c_ref - p_ref)
+        at_rest = bool(
+            math.hypot(float(ref.com_vel[0]), float(ref.com_vel[1])) < 1e-3
+            and math.hypot(float(acc_ref[0]), float(acc_ref[1])) < 1e-2
         )
-        at_rest = bool(np.hypot(*ref.com_vel[:2]) < 1e-3 and np.hypot(*acc_ref) < 1e-2)
         self.estimate(gyro, accel, acc_ref, self._body_still(at_rest))
         assert st.attitude is not None
         R_b = st.attitude.rot
@@ -339,11 +344,6 @@ class Stabilizer:
         c, cd = st.com[0], st.com[1]
         p_meas = st.last_zmp
 
-        # reference in its own ground frame
-        c_ref = G_d.to_local(ref.com)[:2]
-        cd_ref = G_d.vec_to_local(np.array([ref.com_vel[0], ref.com_vel[1], 0.0]))[:2]
-        p_ref = G_d.to_local(np.array([ref.zmp[0], ref.zmp[1], 0.0]))[:2]
-
         # support polygon (measured feet in contact per the pattern's phase)
         yaw_r = math.atan2(Rr_g[1, 0], Rr_g[0, 0])
         yaw_l = math.atan2(Rl_g[1, 0], Rl_g[0, 0])
@@ -362,13 +362,10 @@ class Stabilizer:
                 [step_response_control(p_ref[i], c[i], c_ref[i], cd[i], g.k_p, g.k_d, aux[i]) for i in range(2)]
             )
         elif fb:
+            cr, cdr, pr = c_ref.tolist(), cd_ref.tolist(), p_ref.tolist()
+            cm, cdm, pm = c.tolist(), cd.tolist(), p_meas.tolist()
             p_star = np.array(
-                [
-                    tracking_control(
-                        self.K, np.array([c_ref[i], cd_ref[i], p_ref[i]]), np.array([c[i], cd[i], p_meas[i]]), p_ref[i]
-                    )
-                    for i in range(2)
-                ]
+                [tracking_control(self.K, (cr[i], cdr[i], pr[i]), (cm[i], cdm[i], pm[i]), pr[i]) for i in range(2)]
             )
         else:
             p_star = p_ref.copy()

@@ -126,7 +126,7 @@ def check_gains(K: Sequence[float], z_c: float, t_p: float, g: float = G) -> Non
         raise GainError(f"K = {k.tolist()} gives unstable closed-loop poles {[_fmt(p) for p in ev]}")
 
 
-def tracking_control(K: np.ndarray, x_ref: np.ndarray, x: np.ndarray, p_ref: float) -> float:
+def tracking_control(K: Sequence[float], x_ref: Sequence[float], x: Sequence[float], p_ref: float) -> float:
     """Eq. (26): the modified ZMP reference p^d* = K (x^d - x) + p^d (m).
 
     ``x_ref``, ``x``: [CoM position m, CoM velocity m/s, ZMP m] along one axis.

@@ -48,6 +48,9 @@ class ComEstimator:
         R = np.array([[params.meas_std_m**2]])
         P = solve_discrete_are(self.Ad.T, C.T, Q, R)
         self.L = (P @ C.T @ np.linalg.inv(C @ P @ C.T + R)).reshape(2)
+        self._Ad = tuple(tuple(r) for r in self.Ad.tolist())
+        self._Bd = tuple(self.Bd.tolist())
+        self._L = tuple(self.L.tolist())
 
     def step(self, state: np.ndarray, c_meas: np.ndarray, p_meas: np.ndarray | None, ticks: int = 1) -> np.ndarray:
         """One tick. ``state``: (2, 2) array, rows [position, velocity], columns
@@ -55,12 +58,18 @@ class ComEstimator:
         ZMP (x, y) or None (no contact: ballistic, use c as the ZMP).
         ``ticks``: how many ``dt`` have passed since the last step (the model
         predicts over all of them, the ZMP held; then one correction)."""
-        p = np.asarray(p_meas if p_meas is not None else state[0], dtype=float)
-        pred = self.Ad @ state + np.outer(self.Bd, p)
-        for _ in range(ticks - 1):
-            pred = self.Ad @ pred + np.outer(self.Bd, p)
-        innov = np.asarray(c_meas, dtype=float)[:2] - pred[0]
-        return pred + np.outer(self.L, innov)
+        # scalar arithmetic: three 2x2 products in numpy cost more in call
+        # overhead than their arithmetic
+        (x0, y0), (x1, y1) = state.tolist()
+        px, py = (x0, y0) if p_meas is None else (float(p_meas[0]), float(p_meas[1]))
+        (a00, a01), (a10, a11) = self._Ad
+        b0, b1 = self._Bd
+        for _ in range(max(1, ticks)):
+            x0, x1 = a00 * x0 + a01 * x1 + b0 * px, a10 * x0 + a11 * x1 + b1 * px
+            y0, y1 = a00 * y0 + a01 * y1 + b0 * py, a10 * y0 + a11 * y1 + b1 * py
+        ex, ey = float(c_meas[0]) - x0, float(c_meas[1]) - y0
+        l0, l1 = self._L
+        return np.array([[x0 + l0 * ex, y0 + l0 * ey], [x1 + l1 * ex, y1 + l1 * ey]])
 
     @staticmethod
     def init(c_meas: np.ndarray) -> np.ndarray:

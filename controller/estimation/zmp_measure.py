@@ -13,8 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from liptrack.maths.rotations import cross3
-
 G = 9.81
 
 
@@ -63,14 +61,17 @@ def zmp_of_wrenches(
     """ZMP (x, y) on the plane z = 0 of the frame the inputs are in, and the total
     vertical force (N). Each foot i: reaction ``forces[i]`` and ``torques[i]``
     about ``points[i]``. Returns (None, fz) if fz < fz_min (no reliable contact)."""
-    F = np.zeros(3)
-    T = np.zeros(3)
+    fx = fy = fz = tx = ty = 0.0
     for p, f, t in zip(points, forces, torques):
-        F += f
-        T += cross3(p, f) + t
-    if F[2] < fz_min:
-        return None, float(F[2])
-    return np.array([-T[1] / F[2], T[0] / F[2]]), float(F[2])
+        p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
+        f0, f1, f2 = float(f[0]), float(f[1]), float(f[2])
+        fx, fy, fz = fx + f0, fy + f1, fz + f2
+        # T += p x f + t (x and y: the ZMP needs no more)
+        tx += p1 * f2 - p2 * f1 + float(t[0])
+        ty += p2 * f0 - p0 * f2 + float(t[1])
+    if fz < fz_min:
+        return None, fz
+    return np.array([-ty / fz, tx / fz]), fz
 
 
 def foot_cop(force: np.ndarray, torque: np.ndarray, fz_min: float = 10.0) -> np.ndarray | None:

@@ -132,13 +132,14 @@ class Kinematics:
         else:
             pin.framesForwardKinematics(m, d, q)
         of = d.oMf
+        Mr, Ml, Mb = of[self.f_r], of[self.f_l], of[self.f_b]
         return Frames(
-            of[self.f_r].translation.copy(),
-            of[self.f_r].rotation.copy(),
-            of[self.f_l].translation.copy(),
-            of[self.f_l].rotation.copy(),
-            of[self.f_b].translation.copy(),
-            of[self.f_b].rotation.copy(),
+            Mr.translation.copy(),
+            Mr.rotation.copy(),
+            Ml.translation.copy(),
+            Ml.rotation.copy(),
+            Mb.translation.copy(),
+            Mb.rotation.copy(),
             of[self.f_c].rotation.copy(),
             d.com[0].copy() if with_com else None,
         )

@@ -54,17 +54,24 @@ def convex_hull_pts(points: np.ndarray | list) -> list[tuple[float, float]]:
     if len(pts) <= 2:
         return pts
 
-    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
+    # Andrew's monotone chain, the cross product (a - o) x (b - o) written out
+    # (a nested function call per test cost most of the time)
     lower: list[tuple[float, float]] = []
     for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+        px, py = p
+        while len(lower) >= 2:
+            (ox, oy), (ax, ay) = lower[-2], lower[-1]
+            if (ax - ox) * (py - oy) - (ay - oy) * (px - ox) > 0:
+                break
             lower.pop()
         lower.append(p)
     upper: list[tuple[float, float]] = []
     for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+        px, py = p
+        while len(upper) >= 2:
+            (ox, oy), (ax, ay) = upper[-2], upper[-1]
+            if (ax - ox) * (py - oy) - (ay - oy) * (px - ox) > 0:
+                break
             upper.pop()
         upper.append(p)
     return lower[:-1] + upper[:-1]
@@ -76,9 +83,26 @@ def _pts(poly: np.ndarray | list) -> list:
 
 def signed_distance(poly: np.ndarray, p: np.ndarray) -> float:
     """Distance from ``p`` to the polygon's boundary: negative inside, positive outside."""
+    # one pass over the edges: the closest point's squared distance, as
+    # _closest computes it, and the inside test of contains (margin 0)
     P = _pts(poly)
-    d = math.sqrt(_closest(P, p)[1])
-    return -d if contains(P, p) else d
+    n = len(P)
+    px, py = float(p[0]), float(p[1])
+    best_d2 = math.inf
+    inside = True
+    for i in range(n):
+        ax, ay = P[i]
+        bx, by = P[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        if ex * (py - ay) - ey * (px - ax) < 0:
+            inside = False
+        L2 = ex * ex + ey * ey
+        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((px - ax) * ex + (py - ay) * ey) / L2))
+        d2 = (px - (ax + t * ex)) ** 2 + (py - (ay + t * ey)) ** 2
+        if d2 < best_d2:
+            best_d2 = d2
+    d = math.sqrt(best_d2)
+    return -d if inside else d
 
 
 def contains(poly: np.ndarray, p: np.ndarray, margin: float = 0.0) -> bool:

@@ -139,6 +139,11 @@ def test_hull_contains_points_and_closest_point(pts, q):
     assert all(np.linalg.norm(v - q) >= dq - 1e-9 for v in H)
     sd = signed_distance(H, np.array(q))
     assert (sd <= 0) == contains(H, np.array(q)) or abs(sd) < 1e-9
+    # its size is the distance to the boundary, edge by edge (brute force)
+    A, B = H, np.roll(H, -1, axis=0)
+    E = B - A
+    t = np.clip(np.einsum("ij,ij->i", np.asarray(q) - A, E) / np.einsum("ij,ij->i", E, E), 0.0, 1.0)
+    assert abs(sd) == pytest.approx(np.min(np.linalg.norm(A + t[:, None] * E - q, axis=1)), abs=1e-12)
 
 
 def test_rectangle_corners():
