@@ -14,7 +14,6 @@ trajectories can be drawn in one continuous frame.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -33,9 +32,10 @@ class GroundFrame:
     origin: np.ndarray
     yaw: float
 
-    @functools.cached_property
-    def _cs(self) -> tuple[float, float, list[float]]:
-        return math.cos(self.yaw), math.sin(self.yaw), [float(x) for x in self.origin]
+    def __post_init__(self) -> None:
+        # cos, sin and the origin as floats, for the per-tick transforms (a
+        # functools.cached_property costs more than it saves: it takes a lock)
+        object.__setattr__(self, "_cs", (math.cos(self.yaw), math.sin(self.yaw), list(map(float, self.origin))))
 
     def rotation(self) -> np.ndarray:
         c, s, _ = self._cs

@@ -132,22 +132,24 @@ class Kinematics:
         else:
             pin.framesForwardKinematics(m, d, q)
         of = d.oMf
-        Mr, Ml, Mb = of[self.f_r], of[self.f_l], of[self.f_b]
+        # one 4x4 copy per frame (``homogeneous``) is cheaper than copying its
+        # translation and rotation apart; the slices below are views of it
+        Hr, Hl, Hb = of[self.f_r].homogeneous, of[self.f_l].homogeneous, of[self.f_b].homogeneous
         return Frames(
-            Mr.translation.copy(),
-            Mr.rotation.copy(),
-            Ml.translation.copy(),
-            Ml.rotation.copy(),
-            Mb.translation.copy(),
-            Mb.rotation.copy(),
+            Hr[:3, 3],
+            Hr[:3, :3],
+            Hl[:3, 3],
+            Hl[:3, :3],
+            Hb[:3, 3],
+            Hb[:3, :3],
             of[self.f_c].rotation.copy(),
             d.com[0].copy() if with_com else None,
         )
 
     def frame_placement(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
         """(position, rotation) of a frame after the last :meth:`frames` call."""
-        M = self.data.oMf[fid]
-        return M.translation.copy(), M.rotation.copy()
+        H = self.data.oMf[fid].homogeneous  # a copy (views of it below)
+        return H[:3, 3], H[:3, :3]
 
     def com(self, q: np.ndarray) -> np.ndarray:
         return pin.centerOfMass(self.model, self.data, q, False).copy()
