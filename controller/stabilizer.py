@@ -388,6 +388,7 @@ class Stabilizer:
             # foot torque targets in each sole's frame (reaction torques about the sole point)
             tau_ref_r = Rr_g.T @ dist.tau_r
             tau_ref_l = Rl_g.T @ dist.tau_l
+            tau_refs = (tau_ref_r, tau_ref_l)
             lp = self.landing_params
             touch = lp.touch_n
             # a support foot tracks its target; a swing foot in contact with the
@@ -501,6 +502,7 @@ class Stabilizer:
             out.p_b = out.p_b + np.array([0.0, 0.0, land.dz_body])
         else:
             dist = None
+            tau_refs = None
             phi = 0.0
             land = None
         t4 = time.perf_counter()
@@ -524,7 +526,7 @@ class Stabilizer:
         # ---- log (telemetry): a call kept for finish_log -----------------------
         self._tail = partial(
             self._fill_log, support, G_d, ref.next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref,
-            c, cd, com_g, fz, fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err,
+            c, cd, com_g, fz, fr_g, fl_g, t_r, t_l, dist, tau_refs, land, fr, out, phi, fm, R_b, ik_err,
             (t0, t1, t2, t3, t4, t5),
         )  # fmt: skip
         if finish:
@@ -540,7 +542,7 @@ class Stabilizer:
 
     def _fill_log(
         self, support, G_d, next_foot, hull, p_ref, p_star_c, zmp, p_star, c_ref, cd_ref,
-        c, cd, com_g, fz, fr_g, fl_g, t_r, t_l, dist, Rr_g, Rl_g, land, fr, out, phi, fm, R_b, ik_err,
+        c, cd, com_g, fz, fr_g, fl_g, t_r, t_l, dist, tau_refs, land, fr, out, phi, fm, R_b, ik_err,
         times,
     ) -> None:  # fmt: skip
         st = self.state
@@ -575,8 +577,8 @@ class Stabilizer:
             tau_l=t_l,
             f_ref_r=None if dist is None else dist.f_r,
             f_ref_l=None if dist is None else dist.f_l,
-            tau_ref_r=None if dist is None else Rr_g.T @ dist.tau_r,
-            tau_ref_l=None if dist is None else Rl_g.T @ dist.tau_l,
+            tau_ref_r=None if tau_refs is None else tau_refs[0],
+            tau_ref_l=None if tau_refs is None else tau_refs[1],
             alpha=None if dist is None else dist.alpha,
             landing=None if land is None else (land.dz_r, land.dz_l, land.dz_body),
             foot_r=st.feet.r,

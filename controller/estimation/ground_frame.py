@@ -67,12 +67,12 @@ class GroundFrame:
         return out + self.origin[: len(p)]
 
     def vec_to_parent(self, v: np.ndarray) -> np.ndarray:
-        v = np.asarray(v, dtype=float)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        out = v.copy()
-        out[0] = c * v[0] - s * v[1]
-        out[1] = s * v[0] + c * v[1]
-        return out
+        """A free vector of this frame in the parent frame."""
+        c, s, _ = self._cs
+        x, y = float(v[0]), float(v[1])
+        if len(v) == 2:
+            return np.array([c * x - s * y, s * x + c * y])
+        return np.array([c * x - s * y, s * x + c * y, float(v[2])])
 
 
 def ground_frame(
