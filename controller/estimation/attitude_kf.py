@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from liptrack.maths.rotations import exp_so3, inv3, log_so3, rpy, rpy_of
+from liptrack.maths.rotations import exp_so3, inv3, log_so3, rodrigues_ab, rpy, rpy_of
 
 G = 9.81
 
@@ -189,13 +189,7 @@ def _turned_orthonormal(R: tuple, w: list[float]) -> np.ndarray:
     arithmetic: R's rows as tuples, w a rotation vector (rad). Gram-Schmidt
     needs only the product's first two columns."""
     x, y, z = w
-    th2 = x * x + y * y + z * z
-    if th2 < 1e-18:
-        sa, sb = 1.0, 0.5
-    else:
-        th = math.sqrt(th2)
-        sa = math.sin(th) / th
-        sb = (1.0 - math.cos(th)) / th2
+    sa, sb = rodrigues_ab(x, y, z)
     # exp([w]x)'s first two columns (Rodrigues, as exp_so3)
     e00, e10, e20 = 1.0 - sb * (y * y + z * z), sb * x * y + sa * z, sb * x * z - sa * y
     e01, e11, e21 = sb * x * y - sa * z, 1.0 - sb * (x * x + z * z), sb * y * z + sa * x

@@ -122,16 +122,20 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+def rodrigues_ab(x: float, y: float, z: float) -> tuple[float, float]:
+    """(sin t / t, (1 - cos t) / t^2) of the rotation vector (x, y, z), t its
+    norm (rad): exp([w]x) = I + a [w]x + b [w]x^2."""
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-18:
+        return 1.0, 0.5
+    th = math.sqrt(th2)
+    return math.sin(th) / th, (1.0 - math.cos(th)) / th2
+
+
 def exp_so3(w: np.ndarray) -> np.ndarray:
     """Rotation matrix exp([w]x) of a rotation vector w (rad) (Rodrigues)."""
     x, y, z = float(w[0]), float(w[1]), float(w[2])
-    th2 = x * x + y * y + z * z
-    if th2 < 1e-18:
-        a, b = 1.0, 0.5
-    else:
-        th = math.sqrt(th2)
-        a = math.sin(th) / th
-        b = (1.0 - math.cos(th)) / th2
+    a, b = rodrigues_ab(x, y, z)
     return np.array(
         [
             [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
