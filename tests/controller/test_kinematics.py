@@ -121,3 +121,25 @@ def test_kinematics_per_tick_calls_hold_no_native_memory(kin):
     m1 = memstats.process_memory()["malloc_in_use_kb"]
     per_tick = (m1 - m0) * 1024.0 / n
     assert per_tick < 8.0, f"{per_tick:.1f} bytes of native memory held per tick"
+
+
+def test_frames_are_the_callers_own(kin):
+    """``frames`` and ``frame_placement`` hand out views of one copy of each
+    pose: a later call (new joint angles, the same Pinocchio data) must not
+    change what an earlier one returned, and the caller may modify it."""
+    q0 = default_stand_joints(kin)
+    q1 = q0.copy()
+    q1[IK_JOINTS] += 0.2
+    f0 = kin.frames(kin.configuration(q0))
+    p_ft0, R_ft0 = kin.frame_placement(kin.f_ft_r)
+    keep = [a.copy() for a in (f0.p_r, f0.rot_r, f0.p_l, f0.rot_l, f0.p_b, f0.rot_b, f0.rot_c, f0.com, p_ft0, R_ft0)]
+    f1 = kin.frames(kin.configuration(q1))
+    p_ft1, _ = kin.frame_placement(kin.f_ft_r)
+    assert not np.allclose(f1.p_r, keep[0]) and not np.allclose(p_ft1, keep[8])  # the second pose differs
+    for a, b in zip((f0.p_r, f0.rot_r, f0.p_l, f0.rot_l, f0.p_b, f0.rot_b, f0.rot_c, f0.com, p_ft0, R_ft0), keep):
+        assert np.array_equal(a, b)
+    f1.p_r[:] = 0.0  # writing into a result touches neither the model's data nor another result
+    f1.rot_r[:] = 0.0
+    assert np.array_equal(kin.frame_placement(kin.f_r)[0], kin.frames(kin.configuration(q1)).p_r)
+    assert not np.allclose(kin.frames(kin.configuration(q1)).rot_r, 0.0)
+    assert np.allclose(f1.rot_l @ f1.rot_l.T, np.eye(3))  # rot_l is not the zeroed rot_r's memory
