@@ -159,9 +159,9 @@ def attitude_update(
         uy += float(lin_acc_world[1])
         uz += float(lin_acc_world[2])
     nu = math.sqrt(ux * ux + uy * uy + uz * uz)
-    R = state.rot
     ux, uy, uz = ux / nu, uy / nu, uz / nu
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    rows = state.rot.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
     h0, h1, h2 = r00 * ux + r10 * uy + r20 * uz, r01 * ux + r11 * uy + r21 * uz, r02 * ux + r12 * uy + r22 * uz
     # h = R^T up, the predicted reading's direction; y - h its innovation
     innov = np.array([a0 / na - h0, a1 / na - h1, a2 / na - h2])
@@ -177,16 +177,16 @@ def attitude_update(
     S[2, 2] += s2
     K = PHt @ inv3(S)
     dx = K @ innov
-    R_new = _turned_orthonormal(((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), dx[:3].tolist())
+    R_new = _turned_orthonormal(rows, dx[:3].tolist())
     Pn = P - K @ PHt.T  # (I - K H) P
     Pn += Pn.T  # symmetric again
     Pn *= 0.5
     return AttitudeState(R_new, state.bias + dx[3:], Pn)
 
 
-def _turned_orthonormal(R: tuple, w: list[float]) -> np.ndarray:
+def _turned_orthonormal(R: list[list[float]], w: list[float]) -> np.ndarray:
     """The rotation nearest to R exp([w]x) (one Gram-Schmidt pass), in scalar
-    arithmetic: R's rows as tuples, w a rotation vector (rad). Gram-Schmidt
+    arithmetic: R's rows as lists, w a rotation vector (rad). Gram-Schmidt
     needs only the product's first two columns."""
     x, y, z = w
     sa, sb = rodrigues_ab(x, y, z)

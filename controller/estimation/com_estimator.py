@@ -40,17 +40,32 @@ class ComEstimator:
         M[:2, :2] = Ac
         M[:2, 2:] = Bc
         E = expm(M * dt)
-        self.Ad = E[:2, :2]
-        self.Bd = E[:2, 2]
+        Ad, Bd = E[:2, :2], E[:2, 2]
         C = np.array([[1.0, 0.0]])
         G_ = np.array([[0.5 * dt * dt], [dt]])
         Q = G_ @ G_.T * params.accel_std**2
         R = np.array([[params.meas_std_m**2]])
-        P = solve_discrete_are(self.Ad.T, C.T, Q, R)
-        self.L = (P @ C.T @ np.linalg.inv(C @ P @ C.T + R)).reshape(2)
-        self._Ad = tuple(tuple(r) for r in self.Ad.tolist())
-        self._Bd = tuple(self.Bd.tolist())
-        self._L = tuple(self.L.tolist())
+        P = solve_discrete_are(Ad.T, C.T, Q, R)
+        L = (P @ C.T @ np.linalg.inv(C @ P @ C.T + R)).reshape(2)
+        # as plain floats: the per-tick step is scalar arithmetic
+        self._Ad = tuple(tuple(r) for r in Ad.tolist())
+        self._Bd = tuple(Bd.tolist())
+        self._L = tuple(L.tolist())
+
+    @property
+    def Ad(self) -> np.ndarray:
+        """Discrete state matrix (2, 2) over one ``dt``."""
+        return np.array(self._Ad)
+
+    @property
+    def Bd(self) -> np.ndarray:
+        """Discrete input (ZMP) vector (2,) over one ``dt``."""
+        return np.array(self._Bd)
+
+    @property
+    def L(self) -> np.ndarray:
+        """Steady-state Kalman gain (2,) on the kinematic CoM position."""
+        return np.array(self._L)
 
     def step(self, state: np.ndarray, c_meas: np.ndarray, p_meas: np.ndarray | None, ticks: int = 1) -> np.ndarray:
         """One tick. ``state``: (2, 2) array, rows [position, velocity], columns

@@ -60,7 +60,7 @@ class GroundFrame:
     def to_parent(self, p: np.ndarray) -> np.ndarray:
         """A point of this frame in the parent frame."""
         p = np.asarray(p, dtype=float)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        c, s, _ = self._cs
         out = p.copy()
         out[0] = c * p[0] - s * p[1]
         out[1] = s * p[0] + c * p[1]

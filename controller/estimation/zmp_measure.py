@@ -61,11 +61,11 @@ def zmp_of_wrenches(
     """ZMP (x, y) on the plane z = 0 of the frame the inputs are in, and the total
     vertical force (N). Each foot i: reaction ``forces[i]`` and ``torques[i]``
     about ``points[i]``. Returns (None, fz) if fz < fz_min (no reliable contact)."""
-    fx = fy = fz = tx = ty = 0.0
+    fz = tx = ty = 0.0
     for p, f, t in zip(points, forces, torques):
         p0, p1, p2 = float(p[0]), float(p[1]), float(p[2])
         f0, f1, f2 = float(f[0]), float(f[1]), float(f[2])
-        fx, fy, fz = fx + f0, fy + f1, fz + f2
+        fz += f2
         # T += p x f + t (x and y: the ZMP needs no more)
         tx += p1 * f2 - p2 * f1 + float(t[0])
         ty += p2 * f0 - p0 * f2 + float(t[1])

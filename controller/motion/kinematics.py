@@ -184,20 +184,18 @@ class Kinematics:
         q = pin.neutral(m)
         pin.framesForwardKinematics(m, d, q)
         B = d.oMf[self.f_b]
-        self._hip = {}
-        self._ankle_to_sole = {}
+        # as plain floats, for the closed-form IK's scalar arithmetic
+        self._hip: dict[str, list[float]] = {}
+        self._ankle_to_sole: dict[str, list[float]] = {}
         for side, fid in (("r", self.f_r), ("l", self.f_l)):
             hip = d.oMi[m.getJointId(f"{side}_hip_roll")].translation
             knee = d.oMi[m.getJointId(f"{side}_knee")].translation
             ankle = d.oMi[m.getJointId(f"{side}_ankle_roll")].translation
-            self._hip[side] = B.rotation.T @ (hip - B.translation)
+            self._hip[side] = (B.rotation.T @ (hip - B.translation)).tolist()
             self._thigh = float(np.linalg.norm(knee - hip))
             self._shank = float(np.linalg.norm(ankle - knee))
             S = d.oMf[fid]
-            self._ankle_to_sole[side] = S.rotation.T @ (ankle - S.translation)
-        # the same as plain floats, for the closed-form IK's scalar arithmetic
-        self._hip_l = {k: [float(x) for x in v] for k, v in self._hip.items()}
-        self._a2s_l = {k: [float(x) for x in v] for k, v in self._ankle_to_sole.items()}
+            self._ankle_to_sole[side] = (S.rotation.T @ (ankle - S.translation)).tolist()
 
     def ik_analytic(self, target: Frames, joints_init: np.ndarray) -> tuple[np.ndarray, bool]:
         """Closed-form IK of both legs (hip yaw-roll-pitch, knee, ankle pitch-roll,
@@ -221,8 +219,8 @@ class Kinematics:
         cmin = abs(A - Bl) + 1e-6
         out_of_reach = False
         for sl, hip_b, a_s, ps, Rf in (
-            (LEG_R, self._hip_l["r"], self._a2s_l["r"], target.p_r, target.rot_r),
-            (LEG_L, self._hip_l["l"], self._a2s_l["l"], target.p_l, target.rot_l),
+            (LEG_R, self._hip["r"], self._ankle_to_sole["r"], target.p_r, target.rot_r),
+            (LEG_L, self._hip["l"], self._ankle_to_sole["l"], target.p_l, target.rot_l),
         ):
             (f00, f01, f02), (f10, f11, f12), (f20, f21, f22) = Rf.tolist()
             h0, h1, h2 = hip_b

@@ -83,25 +83,8 @@ def _pts(poly: np.ndarray | list) -> list:
 
 def signed_distance(poly: np.ndarray, p: np.ndarray) -> float:
     """Distance from ``p`` to the polygon's boundary: negative inside, positive outside."""
-    # one pass over the edges: the closest point's squared distance, as
-    # _closest computes it, and the inside test of contains (margin 0)
-    P = _pts(poly)
-    n = len(P)
-    px, py = float(p[0]), float(p[1])
-    best_d2 = math.inf
-    inside = True
-    for i in range(n):
-        ax, ay = P[i]
-        bx, by = P[(i + 1) % n]
-        ex, ey = bx - ax, by - ay
-        if ex * (py - ay) - ey * (px - ax) < 0:
-            inside = False
-        L2 = ex * ex + ey * ey
-        t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((px - ax) * ex + (py - ay) * ey) / L2))
-        d2 = (px - (ax + t * ex)) ** 2 + (py - (ay + t * ey)) ** 2
-        if d2 < best_d2:
-            best_d2 = d2
-    d = math.sqrt(best_d2)
+    _, d2, inside = _closest(_pts(poly), p)
+    d = math.sqrt(d2)
     return -d if inside else d
 
 
@@ -124,21 +107,25 @@ def contains(poly: np.ndarray, p: np.ndarray, margin: float = 0.0) -> bool:
 
 def closest_point(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The point of the polygon (boundary or inside) closest to ``p``."""
-    P = _pts(poly)
-    if contains(P, p):
-        return np.array([float(p[0]), float(p[1])])
-    return _closest(P, p)[0]
+    best, _, inside = _closest(_pts(poly), p)
+    return np.array([float(p[0]), float(p[1])]) if inside else best
 
 
-def _closest(P: list, p: np.ndarray) -> tuple[np.ndarray, float]:
+def _closest(P: list, p: np.ndarray) -> tuple[np.ndarray, float, bool]:
+    """In one pass over the CCW polygon's edges: the boundary point closest to
+    ``p``, its squared distance, and whether ``p`` is inside (as
+    :func:`contains` with no margin)."""
     best = (0.0, 0.0)
     best_d2 = math.inf
+    inside = True
     n = len(P)
     px, py = float(p[0]), float(p[1])
     for i in range(n):
         ax, ay = P[i]
         bx, by = P[(i + 1) % n]
         ex, ey = bx - ax, by - ay
+        if ex * (py - ay) - ey * (px - ax) < 0:
+            inside = False
         L2 = ex * ex + ey * ey
         t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((px - ax) * ex + (py - ay) * ey) / L2))
         cx, cy = ax + t * ex, ay + t * ey
@@ -146,7 +133,7 @@ def _closest(P: list, p: np.ndarray) -> tuple[np.ndarray, float]:
         if d2 < best_d2:
             best_d2 = d2
             best = (cx, cy)
-    return np.array(best), best_d2
+    return np.array(best), best_d2, inside
 
 
 def project_on_line(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
