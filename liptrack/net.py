@@ -108,16 +108,34 @@ class Fifo:
     """A subscriber callback that queues the samples' payload bytes (oldest
     first, at most ``maxlen``: the oldest is dropped beyond), and wakes a
     waiter. For lockstep, where every message must be answered in order. The
-    callback does nothing else (loop-shape rule)."""
+    callback does nothing else (loop-shape rule).
+
+    A payload equal to the newest one still queued is not queued again
+    (``repeats`` counts them): lockstep republishes the same message every
+    50 ms while it waits, and a reader stalled for longer than ``maxlen``
+    republish periods (a pattern being generated, say) would otherwise find
+    only copies of the newest tick, the ticks before it pushed out (a
+    pipelined emulator is a tick ahead). A copy that comes after the reader
+    took the original is queued: to the reader it says that its answer was
+    lost."""
 
     def __init__(self, wake: Callable[[], None] | None = None, maxlen: int = 8) -> None:
         self._q: deque[bytes] = deque(maxlen=maxlen)
         self.count = 0
+        self.repeats = 0
         self._wake = wake
 
     def __call__(self, sample: zenoh.Sample) -> None:
-        self._q.append(sample.payload.to_bytes())
+        p = sample.payload.to_bytes()
         self.count += 1
+        try:
+            repeat = self._q[-1] == p
+        except IndexError:  # empty, or emptied by the reader meanwhile
+            repeat = False
+        if repeat:
+            self.repeats += 1
+        else:
+            self._q.append(p)
         if self._wake is not None:
             self._wake()
 

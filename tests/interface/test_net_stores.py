@@ -48,6 +48,24 @@ def test_fifo_gives_every_payload_in_order_and_bounds_its_queue():
     assert s.take() is None and not s.pending()
 
 
+def test_fifo_keeps_each_tick_when_a_stalled_reader_is_sent_copies():
+    """Lockstep republishes its newest message while it waits. A reader stalled
+    through many copies still finds every distinct message, in order (the copies
+    would otherwise push the older ticks out), and a copy that comes after the
+    original was taken is queued again (it tells the reader its answer was lost)."""
+    s = Fifo(maxlen=3)
+    s(sample(b"tick 801"))
+    for _ in range(10):  # a pipelined emulator a tick ahead, republishing
+        s(sample(b"tick 802"))
+    assert s.count == 11 and s.repeats == 9
+    assert [s.take(), s.take(), s.take()] == [b"tick 801", b"tick 802", None]
+    s(sample(b"tick 802"))  # after the reader took it: a resend request
+    assert s.take() == b"tick 802"
+    s(sample(b"tick 803"))
+    s(sample(b"tick 802"))  # not the newest queued: kept, in order
+    assert [s.take(), s.take()] == [b"tick 803", b"tick 802"]
+
+
 def _conf(net: NetworkConfig, listen: bool = True) -> dict:
     return json.loads(str(zenoh_config(net, listen=listen)))
 

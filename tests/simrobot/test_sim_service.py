@@ -273,20 +273,27 @@ def test_services_start_in_any_order_and_survive_restarts():
             assert got[0].tick == 0  # a fresh robot
 
 
-def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path):
+def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path, monkeypatch):
     """[sim] pipeline (default, with the realistic plant's 1-tick delay): the
     emulator steps tick k while the controller answers it. The truth of a short
     walk is bit for bit that of the sequential lockstep, tick by tick, and no
-    tick is skipped."""
+    tick is skipped. The pipelined run starts from an empty pattern cache, so
+    its controller stalls for seconds at the walk's start while the pattern is
+    generated, and the emulator, a tick ahead, republishes meanwhile."""
     from liptrack.lab.run import RunOptions, run_scenario
 
+    monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path / "cache"))
     off = tmp_path / "sequential.toml"
     off.write_text("[sim]\npipeline = false\n")
-    runs = {}
+    runs, republished = {}, {}
     for name, cfg in (("pipelined", None), ("sequential", str(off))):
         r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 2}, keep_data=True, config=cfg))
         assert r.ok and not r.fell, (name, r.error)
+        assert r.data["tele"][-1].sensor_gaps == 0, name
         runs[name] = {t.tick: t for t in r.data["truth"]}
+        republished[name] = r.data["sim_status"].sensors_republished
+    # the premise: the pipelined run's emulator waited through the generation
+    assert republished["pipelined"] > republished["sequential"] + 10, republished
     a, b = runs["pipelined"], runs["sequential"]
     common = sorted(set(a) & set(b))
     assert len(common) > 1200 and common == list(range(common[0], common[-1] + 1))
