@@ -132,6 +132,11 @@ class Emulator:
         self._act = as_slice(self.act)
         self._vadr = as_slice(self.vadr)
         self._torque_limits = P.TorqueSpeedLimits(self.tau_max, self.omega0)
+        # views into the model and data for the per-substep path (they live as
+        # long as this model); None where the indices do not run on
+        vadr, act = self._vadr, self._act
+        self._qvel_act = self.data.qvel[vadr] if isinstance(vadr, slice) else None
+        self._forcerange_act = m.actuator_forcerange[act] if isinstance(act, slice) else None
 
     @property
     def terrain(self) -> Terrain:
@@ -241,7 +246,11 @@ class Emulator:
             if self.pushes:
                 d.xfrc_applied[self.pelvis, :3] = self.push_force(t)
             if torque_speed:
-                m.actuator_forcerange[self._act] = self._torque_limits.at(d.qvel[self._vadr])
+                dq = self._qvel_act if self._qvel_act is not None else d.qvel[self._vadr]
+                if self._forcerange_act is not None:
+                    self._torque_limits.at(dq, out=self._forcerange_act)
+                else:
+                    m.actuator_forcerange[self._act] = self._torque_limits.at(dq)
             mujoco.mj_step(m, d)
             if real:
                 self._sample_sensors()

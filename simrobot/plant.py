@@ -68,24 +68,29 @@ class TorqueSpeedLimits:
 
     def __init__(self, tau_max: np.ndarray, omega0: np.ndarray) -> None:
         self.tau_max = np.asarray(tau_max, dtype=float).copy()
-        self.neg_tau_max = -self.tau_max
         self.omega0 = np.asarray(omega0, dtype=float).copy()
-        self._r = np.empty_like(self.tau_max)
-        self.out = np.empty((len(self.tau_max), 2))
+        n = len(self.tau_max)
+        self._r = np.empty(n)
+        self._x = np.empty((n, 2))
+        # columns (lower, upper): 1 + r and 1 - r (computed as 1 + (-r): the
+        # same rounding), clipped to [0, 1], times -tau_max and tau_max
+        self._sign = np.array([[1.0, -1.0]])
+        self._tau = np.stack((-self.tau_max, self.tau_max), axis=1)
+        self.out = np.empty((n, 2))
 
-    def at(self, dq: np.ndarray) -> np.ndarray:
-        r, out = self._r, self.out
-        lo, hi = out[:, 0], out[:, 1]
+    def at(self, dq: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The limits at ``dq``, written into ``out`` (for example a view of
+        ``actuator_forcerange``) or else into the reused ``self.out``."""
+        r, x = self._r, self._x
+        out = self.out if out is None else out
+        # six ufuncs on both columns at once (np.clip's Python wrapper costs
+        # more than the two it stands for)
         np.divide(dq, self.omega0, out=r)
-        # np.clip's Python wrapper costs more than the two ufuncs
-        np.subtract(1.0, r, out=hi)
-        np.maximum(hi, 0.0, out=hi)
-        np.minimum(hi, 1.0, out=hi)
-        np.multiply(hi, self.tau_max, out=hi)
-        np.add(1.0, r, out=lo)
-        np.maximum(lo, 0.0, out=lo)
-        np.minimum(lo, 1.0, out=lo)
-        np.multiply(lo, self.neg_tau_max, out=lo)
+        np.multiply(r[:, None], self._sign, out=x)
+        np.add(1.0, x, out=x)
+        np.maximum(x, 0.0, out=x)
+        np.minimum(x, 1.0, out=x)
+        np.multiply(x, self._tau, out=out)
         return out
 
 
@@ -179,6 +184,10 @@ class SensorErrors:
     ft_offset: dict[str, np.ndarray]
     """Side -> wrench offset (6,), N and N m, in the sensor frame."""
     cfg: SensorModelConfig = field(repr=False, default_factory=SensorModelConfig)
+    _walk: tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
+    """The random walks' scales, buffers and targets (views of the fields above), built at the first drift."""
 
     @staticmethod
     def draw(cfg: SensorModelConfig, rng: np.random.Generator) -> SensorErrors:
@@ -193,14 +202,30 @@ class SensorErrors:
 
     def drift(self, dt: float, rng: np.random.Generator) -> None:
         """Advance the random walks by ``dt`` seconds."""
-        c, r = self.cfg, math.sqrt(dt)
-        if c.gyro_bias_walk_rad_s > 0:
-            self.gyro_bias += rng.normal(0.0, c.gyro_bias_walk_rad_s * r, 3)
+        if self._walk is None:
+            self._prepare_walk()
+        assert self._walk is not None
+        scale, step, z, parts = self._walk
+        if not parts:
+            return
+        # one draw for all the walks, in the order they were drawn one by one
+        # (the same numbers: Generator.normal(0, s) is s times a standard normal)
+        np.multiply(scale, math.sqrt(dt), out=step)
+        rng.standard_normal(out=z)
+        z *= step
+        for target, part in parts:
+            target += part
+
+    def _prepare_walk(self) -> None:
+        c = self.cfg
+        walks = [(self.gyro_bias, c.gyro_bias_walk_rad_s)]
         for s in ("r", "l"):
-            if c.ft_force_drift_n > 0:
-                self.ft_offset[s][:3] += rng.normal(0.0, c.ft_force_drift_n * r, 3)
-            if c.ft_torque_drift_nm > 0:
-                self.ft_offset[s][3:] += rng.normal(0.0, c.ft_torque_drift_nm * r, 3)
+            walks += [(self.ft_offset[s][:3], c.ft_force_drift_n), (self.ft_offset[s][3:], c.ft_torque_drift_nm)]
+        walks = [(v, sd) for v, sd in walks if sd > 0]
+        scale = np.repeat([sd for _, sd in walks], 3)
+        z = np.empty(len(scale))
+        parts = [(v, z[3 * i : 3 * i + 3]) for i, (v, _) in enumerate(walks)]
+        self._walk = (scale, np.empty(len(scale)), z, parts)
 
 
 def quantize(q: np.ndarray, bits: int) -> np.ndarray:

@@ -125,6 +125,32 @@ def test_realistic_sensors_drift_are_quantised_and_offset():
     assert np.linalg.norm(emu.errors.ft_offset["r"][:3]) > 0.1  # a few newtons, drawn
 
 
+@pytest.mark.parametrize("force_drift", [0.05, 0.0])
+def test_sensor_drift_is_the_walks_drawn_one_by_one(force_drift):
+    """SensorErrors.drift draws all its random walks at once: the same numbers
+    as one normal draw per walk, in the documented order (gyro, then each
+    side's force and torque), with a walk of zero size left out of the draw."""
+    from liptrack.config import SensorModelConfig
+
+    cfg = replace(SensorModelConfig(), ft_force_drift_n=force_drift)
+    e = P.SensorErrors.draw(cfg, np.random.default_rng(1))
+    gyro, ft = e.gyro_bias.copy(), {k: v.copy() for k, v in e.ft_offset.items()}
+    rng, ref = np.random.default_rng(2), np.random.default_rng(2)
+    dt = 0.005
+    for _ in range(50):
+        e.drift(dt, rng)
+        r = dt**0.5
+        gyro += ref.normal(0.0, cfg.gyro_bias_walk_rad_s * r, 3)
+        for side in ("r", "l"):
+            if cfg.ft_force_drift_n > 0:
+                ft[side][:3] += ref.normal(0.0, cfg.ft_force_drift_n * r, 3)
+            ft[side][3:] += ref.normal(0.0, cfg.ft_torque_drift_nm * r, 3)
+    assert e.gyro_bias.tolist() == gyro.tolist()
+    for side in ("r", "l"):
+        assert e.ft_offset[side].tolist() == ft[side].tolist()
+    assert rng.normal() == ref.normal()  # and it drew as many numbers
+
+
 def test_sensor_pipe_latency_and_bandwidth():
     p = P.SensorPipe(1, 0.001, bandwidth_hz=0.0, latency_s=0.002)
     p.reset(np.zeros(1))
