@@ -366,8 +366,11 @@ class SimService:
             now = time.monotonic()
             if now - last_pub >= self.scfg.republish_s:
                 # the latest tick, same bytes (the controller answers it and, for
-                # a pipelined plant, the tick before it again)
+                # a pipelined plant, the tick before it again); its truth too,
+                # for a recorder or judge that joined after it was first sent
                 self.pub_sensors.put(self._sensor_bytes)
+                if self._truth_bytes:
+                    self.pub_truth.put(self._truth_bytes)
                 self.sensors_sent += 1
                 self.sensors_republished += 1
                 last_pub = now

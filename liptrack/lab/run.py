@@ -148,7 +148,8 @@ def spawn_meeting_sim(
 ) -> subprocess.Popen:
     """Start the emulator first and wait until it is up: it owns the meeting
     endpoint, so the controller links to it directly, one hop each way (the
-    realtime tools: ``liptrack up``, bench, soak).
+    realtime tools: ``liptrack up``, bench, soak; and every lockstep run,
+    :func:`run_scenario`).
 
     ``session``: the tool's own session, opened with ``listen=False`` (it
     connects, with retry, once the emulator listens). The services started
@@ -222,19 +223,23 @@ def run_scenario(opts: RunOptions) -> RunResult:
     lock = threading.Lock()
     result_err = None
     try:
-        # this supervisor's session opens first: it owns the endpoint and routes
-        # for the services for the whole run
-        with open_session(net) as session:
+        # the emulator owns the meeting point (as in the realtime tools): the
+        # controller links to it directly, and this process only connects.
+        # Through this process as the router, each sensor message and command
+        # took a hop more, and the hops' CPU: lockstep ran about 10 % slower
+        with open_session(net, listen=False) as session:
+            sim_p = spawn_meeting_sim(session, sim_args, opts.quiet, keys)
+            procs.append(sim_p)
             if opts.record:
-                # the recorder first, so the session holds every tick from 0
+                # the recorder before the controller: the emulator republishes
+                # tick 0 until the first command, so the session holds every tick
                 from liptrack.session.recorder_proc import spawn_recorder
 
                 rec = spawn_recorder(robot, endpoint, opts.record, opts.quiet, opts.config)
                 procs.append(rec)
                 _wait_keys(session, {keys.alive_recorder}, procs, 60.0)
-            sim_p = _spawn(sim_args, opts.quiet)
             ctrl_p = _spawn(ctrl_args, opts.quiet)
-            procs += [sim_p, ctrl_p]
+            procs.append(ctrl_p)
 
             # callbacks only store the bytes: this process shares the cores with
             # the services, so decoding waits until it is needed
