@@ -187,7 +187,9 @@ class SensorErrors:
     _walk: tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]] | None = field(
         default=None, init=False, repr=False, compare=False
     )
-    """The random walks' scales, buffers and targets (views of the fields above), built at the first drift."""
+    """The random walks' scales, buffers and targets, built at the first drift.
+    The targets are views of the arrays above, moved in place: an array put in
+    place of one of them (not written into) would not drift."""
 
     @staticmethod
     def draw(cfg: SensorModelConfig, rng: np.random.Generator) -> SensorErrors:

@@ -226,7 +226,8 @@ def run_scenario(opts: RunOptions) -> RunResult:
         # the emulator owns the meeting point (as in the realtime tools): the
         # controller links to it directly, and this process only connects.
         # Through this process as the router, each sensor message and command
-        # took a hop more, and the hops' CPU: lockstep ran about 10 % slower
+        # took a hop more, and this process's CPU (at most about 10 % of
+        # lockstep's speed on the 2-core VM, within its noise: README)
         with open_session(net, listen=False) as session:
             sim_p = spawn_meeting_sim(session, sim_args, opts.quiet, keys)
             procs.append(sim_p)
