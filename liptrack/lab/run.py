@@ -112,6 +112,10 @@ class RunResult:
     ``zmp_mod_rms_m`` on the same p^d*, m (a model figure, not a measurement)."""
     compute_p50_ms: float | None = None
     compute_p99_ms: float | None = None
+    sensor_gaps: int = 0
+    """Sensor ticks the controller never received (its count). Lockstep answers
+    each with the next tick's reference, so a run with any is not the
+    uninterrupted run its seed repeats: rerun it if it has to be reproduced."""
     record: str | None = None
     ok: bool = True
     error: str | None = None
@@ -481,6 +485,7 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
         # fell during the pattern: count the landings that happened before
         steps = _steps_from_tele(walking)
     late = tele[-1].late_ticks if tele else 0
+    gaps = tele[-1].sensor_gaps if tele else 0
     robot_s = ticks * 0.005
     w0, w1 = state.get("wall_start"), state.get("wall_end")
     loop_wall = (w1 - w0) if (w0 is not None and w1 is not None) else wall
@@ -513,6 +518,7 @@ def _summarize(opts: RunOptions, state: dict[str, Any], wall: float, err: str | 
         realtime_factor=robot_s / loop_wall if loop_wall > 0 else 0.0,
         compute_p50_ms=float(np.percentile(comp, 50) * 1e3) if comp else None,
         compute_p99_ms=float(np.percentile(comp, 99) * 1e3) if comp else None,
+        sensor_gaps=int(gaps),
         record=record,
         ok=err is None,
         error=err,

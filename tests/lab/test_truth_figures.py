@@ -240,3 +240,32 @@ def test_a_diverging_simulation_fails_the_run():
     assert out.returncode == 1, out.stderr[-2000:]
     res = json.loads(out.stdout)
     assert res["ok"] is False and "diverged" in res["error"], res
+
+
+def test_a_run_reports_the_sensor_ticks_its_controller_never_got():
+    """A lockstep run whose controller missed sensor ticks (answered with the
+    next tick's reference) is not the run its seed repeats: its result says how
+    many, from the controller's last telemetry, and stays a valid run."""
+    from types import SimpleNamespace
+
+    from liptrack.lab.run import RunOptions, _summarize
+
+    def tele(tick: int, gaps: int) -> SimpleNamespace:
+        return SimpleNamespace(
+            state="standing", tick=tick, reset_count=0, compute_s=0.001, late_ticks=0, sensor_gaps=gaps
+        )
+
+    state = {
+        "truth": [],
+        "tele": [tele(1, 0), tele(2, 1), tele(3, 2)],
+        "t0_tick": None,
+        "fall": None,
+        "truth_full": [],
+        "patterns": [],
+        "events": [],
+        "sim_events": [],
+    }
+    r = _summarize(RunOptions(scenario="stand"), state, 1.0, None, None)
+    assert r.sensor_gaps == 2 and r.as_dict()["sensor_gaps"] == 2 and r.ok
+    state["tele"] = [tele(1, 0)]
+    assert _summarize(RunOptions(scenario="stand"), state, 1.0, None, None).sensor_gaps == 0

@@ -289,7 +289,7 @@ def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path, 
     for name, cfg in (("pipelined", None), ("sequential", str(off))):
         r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 2}, keep_data=True, config=cfg))
         assert r.ok and not r.fell, (name, r.error)
-        assert r.data["tele"][-1].sensor_gaps == 0, name
+        assert r.sensor_gaps == r.data["tele"][-1].sensor_gaps == 0, name
         runs[name] = {t.tick: t for t in r.data["truth"]}
         republished[name] = r.data["sim_status"].sensors_republished
     # the premise: the pipelined run's emulator waited through the generation
