@@ -386,9 +386,7 @@ class Stabilizer:
                 split=g.torque_split,
             )
             # foot torque targets in each sole's frame (reaction torques about the sole point)
-            tau_ref_r = Rr_g.T @ dist.tau_r
-            tau_ref_l = Rl_g.T @ dist.tau_l
-            tau_refs = (tau_ref_r, tau_ref_l)
+            tau_refs = tau_ref_r, tau_ref_l = Rr_g.T @ dist.tau_r, Rl_g.T @ dist.tau_l
             lp = self.landing_params
             touch = lp.touch_n
             # a support foot tracks its target; a swing foot in contact with the

@@ -6,6 +6,7 @@ Polygons are (N, 2) arrays of vertices in counter-clockwise order, in metres.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -54,27 +55,25 @@ def convex_hull_pts(points: np.ndarray | list) -> list[tuple[float, float]]:
     if len(pts) <= 2:
         return pts
 
-    # Andrew's monotone chain, the cross product (a - o) x (b - o) written out
-    # (a nested function call per test cost most of the time)
-    lower: list[tuple[float, float]] = []
+    # Andrew's monotone chain: the lower hull left to right, the upper right to left
+    lower, upper = _chain(pts), _chain(reversed(pts))
+    return lower[:-1] + upper[:-1]
+
+
+def _chain(pts: Iterable[tuple[float, float]]) -> list[tuple[float, float]]:
+    """One half of the monotone chain over sorted points: each kept point turns
+    left. The cross product (a - o) x (p - o) is written out (a function call
+    per test cost most of the time)."""
+    out: list[tuple[float, float]] = []
     for p in pts:
         px, py = p
-        while len(lower) >= 2:
-            (ox, oy), (ax, ay) = lower[-2], lower[-1]
+        while len(out) >= 2:
+            (ox, oy), (ax, ay) = out[-2], out[-1]
             if (ax - ox) * (py - oy) - (ay - oy) * (px - ox) > 0:
                 break
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        px, py = p
-        while len(upper) >= 2:
-            (ox, oy), (ax, ay) = upper[-2], upper[-1]
-            if (ax - ox) * (py - oy) - (ay - oy) * (px - ox) > 0:
-                break
-            upper.pop()
-        upper.append(p)
-    return lower[:-1] + upper[:-1]
+            out.pop()
+        out.append(p)
+    return out
 
 
 def _pts(poly: np.ndarray | list) -> list:
