@@ -64,8 +64,10 @@ from controller.posture_force.chest_posture import ChestParams, ChestState, ches
 from controller.posture_force.foot_torque import (
     FootTorqueParams,
     FootTorqueState,
+    foot_p_term,
     foot_tilt,
     foot_torque_step,
+    hand_over,
     modified_foot_rotation,
 )
 from controller.posture_force.force_difference import (
@@ -77,12 +79,17 @@ from controller.posture_force.force_difference import (
 )
 from controller.posture_force.zmp_distributor import distribute
 from liptrack.maths.geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
-from liptrack.maths.rotations import rpy_of
+from liptrack.maths.rotations import exp_so3, log_so3, rpy_of
 from liptrack.params import Gains, LandingParams, Thresholds
 
 SOLE_X = (-0.09, 0.13)
 SOLE_Y = (-0.055, 0.055)
 SUPPORTS = ("double", "right", "left")
+FOLLOW_RAMP_S = 0.1
+"""Time over which a swing foot's carrying by the support foot's modification
+ramps in after lift-off and out after touchdown, s. A step there (up to about
+1 deg and 2 mm at the swing foot, traced on the +-2 cm tiles) unloads the
+lifting foot within 10 ms and drops the body onto the support leg."""
 MAX_ELAPSED_TICKS = 5
 """The most ticks one cycle advances its filters by (25 ms at 5 ms). Over a
 longer gap the damping laws' explicit steps, taken on one stale measurement,
@@ -100,6 +107,16 @@ class StabilizerState:
     support: str = "double"
     chest: ChestState = field(default_factory=ChestState)
     feet: FootTorqueState = field(default_factory=FootTorqueState)
+    foot_kp: float = 0.0
+    """The proportional gain of the foot torque control on the last tick, rad/(N m)."""
+    foot_p: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
+    """The proportional terms (right, left) applied on the last tick, rad."""
+    follow_side: str = ""
+    """The swing foot carried by the support foot's modification ("r", "l"; "" none yet)."""
+    follow_w: float = 0.0
+    """How far that carrying is ramped in, 0..1 (before the smoothstep)."""
+    follow_rot: np.ndarray = field(default_factory=lambda: np.eye(3))
+    """The support foot's modification that carries it (world frame)."""
     z_ctrl: float = 0.0
     q_ik: np.ndarray | None = None
     landing: LandingState = field(default_factory=LandingState)
@@ -451,15 +468,41 @@ class Stabilizer:
             # proportional term on the torque error (foot_p_double)
             kp = g.foot_p_double if support == "double" else 0.0
             lim = self.foot_params.limit_rad
-            out.rot_r = modified_foot_rotation(base_r, *foot_tilt(st.feet.r, ref_r, t_r, kp, lim))
-            out.rot_l = modified_foot_rotation(base_l, *foot_tilt(st.feet.l, ref_l, t_l, kp, lim))
+            pr, pl = foot_p_term(ref_r, t_r, kp), foot_p_term(ref_l, t_l, kp)
+            if kp != st.foot_kp:  # a phase change or live tuning: hand the step to eq. (14)'s state
+                st.feet = FootTorqueState(
+                    r=hand_over(st.feet.r, st.foot_p[0], pr, lim), l=hand_over(st.feet.l, st.foot_p[1], pl, lim)
+                )
+                st.foot_kp = kp
+            tilt_r, tilt_l = foot_tilt(st.feet.r, pr, lim), foot_tilt(st.feet.l, pl, lim)
+            st.foot_p = (
+                (tilt_r[0] - st.feet.r[0], tilt_r[1] - st.feet.r[1]),
+                (tilt_l[0] - st.feet.l[0], tilt_l[1] - st.feet.l[1]),
+            )
+            out.rot_r = modified_foot_rotation(base_r, *tilt_r)
+            out.rot_l = modified_foot_rotation(base_l, *tilt_l)
             # In single support the body turns about the support foot by the
             # opposite of that foot's modification; carry the swing foot along so
             # it lands where the pattern puts it relative to the support foot.
-            if support == "left":
-                _follow(out, "r", fr.p_l, base_l, out.rot_l)
-            elif support == "right":
-                _follow(out, "l", fr.p_r, base_r, out.rot_r)
+            # The carrying starts and ends on a ramp (FOLLOW_RAMP_S), not a step:
+            # at lift-off the body turns about the support foot only as the
+            # other foot unloads, and after touchdown that foot is on the ground.
+            if support != "double":
+                carried = "r" if support == "left" else "l"
+                if carried != st.follow_side:
+                    st.follow_side, st.follow_w = carried, 0.0
+                st.follow_w = min(1.0, st.follow_w + self.h / FOLLOW_RAMP_S)
+            else:
+                st.follow_w = max(0.0, st.follow_w - self.h / FOLLOW_RAMP_S)
+            if st.follow_w > 0.0:
+                if support != "double":  # the support foot's modification now
+                    rot_sup_ref, rot_sup_mod = (base_l, out.rot_l) if support == "left" else (base_r, out.rot_r)
+                    st.follow_rot = rot_sup_mod @ rot_sup_ref.T
+                # after touchdown, the last one of the swing, held: in double
+                # support the old support foot's modification carries its
+                # proportional term (foot_p_double), which is not the body's turn
+                p_sup = fr.p_l if st.follow_side == "r" else fr.p_r
+                _follow(out, st.follow_side, p_sup, st.follow_rot, _smoothstep(st.follow_w))
             # Its landing ground: the support foot's, plus the rise the support
             # foot's inclination predicts at the footstep (None: level ground).
             rise = None
@@ -617,9 +660,11 @@ class Stabilizer:
         return None
 
 
-def _follow(out: Frames, swing: str, p_sup: np.ndarray, rot_sup_ref: np.ndarray, rot_sup_mod: np.ndarray) -> None:
-    """Apply the support foot's modification (rotation about its sole point) to the swing foot."""
-    dR = rot_sup_mod @ rot_sup_ref.T
+def _follow(out: Frames, swing: str, p_sup: np.ndarray, rot_mod: np.ndarray, w: float = 1.0) -> None:
+    """Apply the support foot's modification ``rot_mod`` (a rotation about its
+    sole point ``p_sup``, world frame) to the swing foot, scaled by ``w``
+    (0..1) along its rotation vector."""
+    dR = rot_mod if w >= 1.0 else exp_so3(w * log_so3(rot_mod))
     if swing == "r":
         out.p_r = p_sup + dR @ (out.p_r - p_sup)
         out.rot_r = dR @ out.rot_r
@@ -630,3 +675,7 @@ def _follow(out: Frames, swing: str, p_sup: np.ndarray, rot_sup_ref: np.ndarray,
 
 def gains_with(g: Gains, **kw: Any) -> Gains:
     return replace(g, **kw)
+
+
+def _smoothstep(x: float) -> float:
+    return x * x * (3.0 - 2.0 * x)

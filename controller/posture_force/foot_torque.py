@@ -110,19 +110,39 @@ def foot_torque_step(
     return FootTorqueState(r=out[0], l=out[1])
 
 
-def foot_tilt(
-    state: tuple[float, float], tau_ref: np.ndarray, tau_meas: np.ndarray, k_p: float, limit_rad: float
-) -> tuple[float, float]:
-    """A foot's tilt (dphi, dtheta) for eq. (15), rad: eq. (14)'s state plus a
-    proportional term ``k_p`` (rad per N m) on its torque error (liptrack's
-    addition, used in double support), in eq. (14)'s sense: the same sign as
-    the direction eq. (14) integrates. ``tau_*``: reaction torques (x, y[, z])
-    in the foot's frame, N m. With ``k_p = 0`` it is the state itself."""
-    if k_p == 0.0:
-        return state
+def foot_p_term(tau_ref: np.ndarray, tau_meas: np.ndarray, k_p: float) -> tuple[float, float]:
+    """The proportional term ``k_p`` (rad per N m) on a foot's torque error
+    (liptrack's addition, used in double support), (roll, pitch) in rad, in
+    eq. (14)'s sense: the same sign as the direction eq. (14) integrates.
+    ``tau_*``: reaction torques (x, y[, z]) in the foot's frame, N m."""
     # eq. (14)'s error in the paper's floor convention: (-ref) - (-meas)
-    a = state[0] + k_p * (float(tau_meas[0]) - float(tau_ref[0]))
-    b = state[1] + k_p * (float(tau_meas[1]) - float(tau_ref[1]))
+    return (k_p * (float(tau_meas[0]) - float(tau_ref[0])), k_p * (float(tau_meas[1]) - float(tau_ref[1])))
+
+
+def foot_tilt(state: tuple[float, float], p_term: tuple[float, float], limit_rad: float) -> tuple[float, float]:
+    """A foot's tilt (dphi, dtheta) for eq. (15), rad: eq. (14)'s state plus
+    the proportional term of :func:`foot_p_term`, clamped to ``limit_rad``."""
+    a, b = state[0] + p_term[0], state[1] + p_term[1]
+    return (min(limit_rad, max(-limit_rad, a)), min(limit_rad, max(-limit_rad, b)))
+
+
+def hand_over(
+    state: tuple[float, float], p_before: tuple[float, float], p_after: tuple[float, float], limit_rad: float
+) -> tuple[float, float]:
+    """Bumpless transfer of a change of the proportional gain (rad).
+
+    The proportional term steps when its gain does: at each change of support
+    phase (it acts in double support only) and when it is tuned live. This
+    folds the step into eq. (14)'s state, so the foot's tilt is continuous
+    across the change and the state's own time constant T takes it from
+    there. ``p_before``: the term applied on the last tick; ``p_after``: this
+    tick's, with the new gain. Without it the step (up to about 0.8 deg of
+    roll, traced on the +-2 cm tiles at lift-off) is a step in the foot's
+    commanded orientation, which unloads the lifting foot within 10 ms and
+    drops the body onto the support leg.
+    """
+    a = state[0] + p_before[0] - p_after[0]
+    b = state[1] + p_before[1] - p_after[1]
     return (min(limit_rad, max(-limit_rad, a)), min(limit_rad, max(-limit_rad, b)))
 
 

@@ -10,8 +10,10 @@ from controller.posture_force.damping import damping_step, damping_step_scalar
 from controller.posture_force.foot_torque import (
     FootTorqueParams,
     FootTorqueState,
+    foot_p_term,
     foot_tilt,
     foot_torque_step,
+    hand_over,
     modified_foot_rotation,
 )
 from controller.posture_force.force_difference import (
@@ -205,11 +207,31 @@ def test_foot_tilt_adds_a_proportional_term_in_eq_14s_direction():
     error, in the direction eq. (14) itself integrates that error; k_p = 0 is
     the state alone; the sum is clamped like the state."""
     ref, meas = np.array([1.0, -2.0]), np.array([3.0, 1.0])  # reaction torques, N m
-    assert foot_tilt((0.01, -0.02), ref, meas, 0.0, 0.25) == (0.01, -0.02)
-    got = foot_tilt((0.01, -0.02), ref, meas, 1e-3, 0.25)
+    assert foot_tilt((0.01, -0.02), foot_p_term(ref, meas, 0.0), 0.25) == (0.01, -0.02)
+    got = foot_tilt((0.01, -0.02), foot_p_term(ref, meas, 1e-3), 0.25)
     assert got == pytest.approx((0.01 + 1e-3 * 2.0, -0.02 + 1e-3 * 3.0), abs=1e-15)
     # one tick of eq. (14) from zero on the same error moves the same way
     p = FootTorqueParams(d_r=(100.0, 100.0), t_r=(1.0, 1.0), d_l=(100.0, 100.0), t_l=(1.0, 1.0))
     st = foot_torque_step(FootTorqueState(), ref, meas, ref, meas, p, DT)
     assert np.sign(st.r) == pytest.approx(np.sign(np.array(got) - (0.01, -0.02)))
-    assert foot_tilt((0.2, -0.2), ref, meas, 0.1, 0.25) == pytest.approx((0.25, 0.1), abs=1e-15)
+    assert foot_tilt((0.2, -0.2), foot_p_term(ref, meas, 0.1), 0.25) == pytest.approx((0.25, 0.1), abs=1e-15)
+
+
+def test_a_change_of_the_proportional_gain_hands_its_step_to_eq_14s_state():
+    """Bumpless transfer (foot_p_double acts in double support only): across a
+    change of gain the tilt is continuous, the step goes into eq. (14)'s state
+    (which its T then returns to neutral), and the clamp still holds."""
+    ref, meas = np.array([1.0, -2.0]), np.array([3.0, 1.0])  # reaction torques, N m
+    state = (0.01, -0.02)
+    p_before = foot_p_term(ref, meas, 2.5e-4)  # double support
+    tilt_before = foot_tilt(state, p_before, 0.25)
+    for k_p_after in (0.0, 1e-3):  # lift-off; a live retune
+        p_after = foot_p_term(ref, meas, k_p_after)
+        handed = hand_over(state, p_before, p_after, 0.25)
+        assert foot_tilt(handed, p_after, 0.25) == pytest.approx(tilt_before, abs=1e-15)
+        assert handed != state
+    # and back at touchdown: from zero to the double-support gain
+    p_dbl = foot_p_term(ref, meas, 2.5e-4)
+    handed = hand_over(state, (0.0, 0.0), p_dbl, 0.25)
+    assert foot_tilt(handed, p_dbl, 0.25) == pytest.approx(state, abs=1e-15)
+    assert hand_over((0.24, -0.24), (0.0, 0.0), (-0.1, 0.1), 0.25) == (0.25, -0.25)

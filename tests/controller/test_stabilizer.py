@@ -213,6 +213,47 @@ def test_ten_step_walk_over_seeds(kin, seed, start_tick):
 
 
 @pytest.mark.integration
+def test_the_feet_commands_have_no_step_at_a_change_of_support(kin):
+    """At lift-off and touchdown, each foot's commanded orientation moves on a
+    ramp, not a step: the swing foot's carrying by the support foot's
+    modification ramps in and out (FOLLOW_RAMP_S), and the double-support
+    proportional term hands over to eq. (14)'s state (hand_over). With steps
+    there (1.2 deg on this walk; on the +-2 cm tiles they unloaded a lifting
+    foot within 10 ms and the robot bounced off the ground) this fails; so it
+    does when the ramping out copies the old support foot's proportional term
+    onto the landed foot (2.5 deg from one tick to the next)."""
+    import math
+
+    from controller.motion.pattern_io import builtin_cached
+
+    pat = builtin_cached("walk", kin)
+    core = Core(Config(), kin)
+    emu = Emulator(Config().sim)
+    prev = prev_support = None
+    at_switch, within = [], []
+    start = 400
+    for _ in range(start + int(0.6 * pat.duration / 0.005)):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        if s.tick == start:
+            core.queued, core.queued_name = ("file", pat), "walk"
+        emu.set_command(core.step(s))
+        emu.step()
+        assert core.state != "fallen", core.reason
+        log = core.stab.log
+        if core.state != "walking" or log.get("foot_mod_r") is None:
+            continue
+        mod = np.array([*log["foot_mod_r"], *log["foot_mod_l"]])  # rad
+        support = core.ref_of(core.pattern, core.k).support
+        if prev is not None:
+            (at_switch if support != prev_support else within).append(float(np.max(np.abs(mod - prev))))
+        prev, prev_support = mod, support
+    assert len(at_switch) >= 6  # three steps' lift-offs and touchdowns
+    assert math.degrees(max(at_switch)) < 0.1, [round(math.degrees(x), 3) for x in at_switch]
+    assert math.degrees(max(within)) < 0.6
+
+
+@pytest.mark.integration
 def test_missed_sensor_ticks_keep_calibration_and_the_pattern_on_the_robot_clock(kin):
     """Realtime can miss a sensor tick (the controller answers only the newest
     sensors): the calibration still happens when its own tick is the one
