@@ -64,10 +64,8 @@ from controller.posture_force.chest_posture import ChestParams, ChestState, ches
 from controller.posture_force.foot_torque import (
     FootTorqueParams,
     FootTorqueState,
-    foot_p_term,
-    foot_tilt,
+    foot_tilts,
     foot_torque_step,
-    hand_over,
     modified_foot_rotation,
 )
 from controller.posture_force.force_difference import (
@@ -79,6 +77,7 @@ from controller.posture_force.force_difference import (
 )
 from controller.posture_force.zmp_distributor import distribute
 from liptrack.maths.geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
+from liptrack.maths.ramps import smoothstep
 from liptrack.maths.rotations import exp_so3, log_so3, rpy_of
 from liptrack.params import Gains, LandingParams, Thresholds
 
@@ -107,10 +106,6 @@ class StabilizerState:
     support: str = "double"
     chest: ChestState = field(default_factory=ChestState)
     feet: FootTorqueState = field(default_factory=FootTorqueState)
-    foot_kp: float = 0.0
-    """The proportional gain of the foot torque control on the last tick, rad/(N m)."""
-    foot_p: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
-    """The proportional terms (right, left) applied on the last tick, rad."""
     follow_side: str = ""
     """The swing foot carried by the support foot's modification ("r", "l"; "" none yet)."""
     follow_w: float = 0.0
@@ -468,17 +463,8 @@ class Stabilizer:
             # proportional term on the torque error (foot_p_double)
             kp = g.foot_p_double if support == "double" else 0.0
             lim = self.foot_params.limit_rad
-            pr, pl = foot_p_term(ref_r, t_r, kp), foot_p_term(ref_l, t_l, kp)
-            if kp != st.foot_kp:  # a phase change or live tuning: hand the step to eq. (14)'s state
-                st.feet = FootTorqueState(
-                    r=hand_over(st.feet.r, st.foot_p[0], pr, lim), l=hand_over(st.feet.l, st.foot_p[1], pl, lim)
-                )
-                st.foot_kp = kp
-            tilt_r, tilt_l = foot_tilt(st.feet.r, pr, lim), foot_tilt(st.feet.l, pl, lim)
-            st.foot_p = (
-                (tilt_r[0] - st.feet.r[0], tilt_r[1] - st.feet.r[1]),
-                (tilt_l[0] - st.feet.l[0], tilt_l[1] - st.feet.l[1]),
-            )
+            # (a change of kp, at a change of support or live, is handed to eq. (14)'s state)
+            st.feet, tilt_r, tilt_l = foot_tilts(st.feet, ref_r, t_r, ref_l, t_l, kp, lim)
             out.rot_r = modified_foot_rotation(base_r, *tilt_r)
             out.rot_l = modified_foot_rotation(base_l, *tilt_l)
             # In single support the body turns about the support foot by the
@@ -502,7 +488,7 @@ class Stabilizer:
                 # support the old support foot's modification carries its
                 # proportional term (foot_p_double), which is not the body's turn
                 p_sup = fr.p_l if st.follow_side == "r" else fr.p_r
-                _follow(out, st.follow_side, p_sup, st.follow_rot, _smoothstep(st.follow_w))
+                _follow(out, st.follow_side, p_sup, st.follow_rot, smoothstep(st.follow_w))
             # Its landing ground: the support foot's, plus the rise the support
             # foot's inclination predicts at the footstep (None: level ground).
             rise = None
@@ -675,7 +661,3 @@ def _follow(out: Frames, swing: str, p_sup: np.ndarray, rot_mod: np.ndarray, w: 
 
 def gains_with(g: Gains, **kw: Any) -> Gains:
     return replace(g, **kw)
-
-
-def _smoothstep(x: float) -> float:
-    return x * x * (3.0 - 2.0 * x)

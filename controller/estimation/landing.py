@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from liptrack.maths.ramps import smoothstep
 from liptrack.params import LandingParams
 
 
@@ -124,7 +125,7 @@ def landing_step(
             if rise is None:
                 f_sw.ground = f_sup.ground
             else:
-                s = _smoothstep(swing_progress / 0.45)  # there before the half-way tick
+                s = smoothstep(swing_progress / 0.45)  # there before the half-way tick
                 f_sw.ground = f_sw.lift_off + s * (f_sup.ground + _clip(rise, params.max_offset_m) - f_sw.lift_off)
         elif not f_sw.touched and fz[sw] > params.touch_n:
             # early touchdown: measure the ground there
@@ -156,11 +157,6 @@ def landing_step(
     st.prev_support = support
     st.anchor += relax * (target_anchor - st.anchor)
     return LandingOut(st.r.ground + st.r.lift, st.l.ground + st.l.lift, st.anchor)
-
-
-def _smoothstep(x: float) -> float:
-    x = min(1.0, max(0.0, x))
-    return x * x * (3.0 - 2.0 * x)
 
 
 def _clip(x: float, lim: float) -> float:

@@ -57,6 +57,11 @@ class FootTorqueState:
 
     r: tuple[float, float] = (0.0, 0.0)
     l: tuple[float, float] = (0.0, 0.0)
+    k_p: float = 0.0
+    """The proportional gain of :func:`foot_tilts` on the last tick, rad/(N m)."""
+    p_r: tuple[float, float] = (0.0, 0.0)
+    p_l: tuple[float, float] = (0.0, 0.0)
+    """The proportional terms it applied on the last tick (after the clamp), rad."""
 
 
 def foot_torque_step(
@@ -107,7 +112,7 @@ def foot_torque_step(
         # floor-torque convention of the paper: negate the reaction torques
         a = [damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)]
         out.append((min(lim, max(-lim, a[0])), min(lim, max(-lim, a[1]))))
-    return FootTorqueState(r=out[0], l=out[1])
+    return FootTorqueState(r=out[0], l=out[1], k_p=state.k_p, p_r=state.p_r, p_l=state.p_l)
 
 
 def foot_p_term(tau_ref: np.ndarray, tau_meas: np.ndarray, k_p: float) -> tuple[float, float]:
@@ -144,6 +149,34 @@ def hand_over(
     a = state[0] + p_before[0] - p_after[0]
     b = state[1] + p_before[1] - p_after[1]
     return (min(limit_rad, max(-limit_rad, a)), min(limit_rad, max(-limit_rad, b)))
+
+
+def foot_tilts(
+    state: FootTorqueState,
+    tau_ref_r: np.ndarray,
+    tau_meas_r: np.ndarray,
+    tau_ref_l: np.ndarray,
+    tau_meas_l: np.ndarray,
+    k_p: float,
+    limit_rad: float,
+) -> tuple[FootTorqueState, tuple[float, float], tuple[float, float]]:
+    """Both feet's tilts for eq. (15), rad: eq. (14)'s state plus the
+    proportional term ``k_p`` (:func:`foot_p_term`), a change of ``k_p`` since
+    the last tick handed to the state first (:func:`hand_over`). Returns the
+    new state (with this tick's gain and terms) and the (right, left) tilts."""
+    pr, pl = foot_p_term(tau_ref_r, tau_meas_r, k_p), foot_p_term(tau_ref_l, tau_meas_l, k_p)
+    r, l = state.r, state.l
+    if k_p != state.k_p:
+        r, l = hand_over(r, state.p_r, pr, limit_rad), hand_over(l, state.p_l, pl, limit_rad)
+    tilt_r, tilt_l = foot_tilt(r, pr, limit_rad), foot_tilt(l, pl, limit_rad)
+    new = FootTorqueState(
+        r=r,
+        l=l,
+        k_p=k_p,
+        p_r=(tilt_r[0] - r[0], tilt_r[1] - r[1]),
+        p_l=(tilt_l[0] - l[0], tilt_l[1] - l[1]),
+    )
+    return new, tilt_r, tilt_l
 
 
 def modified_foot_rotation(rot_foot_ref_to_world: np.ndarray, dphi: float, dtheta: float) -> np.ndarray:

@@ -24,6 +24,20 @@ def closed_loop(core, emu, seconds, until=None, deliver=None):
     return emu.truth()
 
 
+def walk_ticks(core, emu, pat, start_tick, n_ticks):
+    """Tick the closed loop ``n_ticks`` times, queuing the pattern ``pat`` at
+    ``start_tick``; yields after each tick (its sensors) and fails on a fall."""
+    for _ in range(n_ticks):
+        s = emu.sensors()
+        core.last_tick = s.tick
+        if s.tick == start_tick:
+            core.queued, core.queued_name = ("file", pat), "walk"
+        emu.set_command(core.step(s))
+        emu.step()
+        assert core.state != "fallen", (s.tick, core.reason)
+        yield s
+
+
 @pytest.fixture(scope="module")
 def stood_up(kin):
     cfg = Config()
@@ -199,14 +213,8 @@ def test_ten_step_walk_over_seeds(kin, seed, start_tick):
     cfg = replace(cfg, sim=replace(cfg.sim, seed=seed))
     core = Core(cfg, kin)
     emu = Emulator(cfg.sim)
-    for _ in range(start_tick + int(pat.duration / 0.005) + 200):
-        s = emu.sensors()
-        core.last_tick = s.tick
-        if s.tick == start_tick:
-            core.queued, core.queued_name = ("file", pat), "walk"
-        emu.set_command(core.step(s))
-        emu.step()
-        assert core.state != "fallen", (seed, s.tick, core.reason)
+    for _ in walk_ticks(core, emu, pat, start_tick, start_tick + int(pat.duration / 0.005) + 200):
+        pass
     tr = emu.truth()
     assert core.state == "standing" and tr.base_pos[0] > 2.2 and tr.base_pos[2] > 0.8
     assert [e for e in core.events if e[0] == "pattern_start"]
@@ -221,7 +229,7 @@ def test_the_feet_commands_have_no_step_at_a_change_of_support(kin):
     there (1.2 deg on this walk; on the +-2 cm tiles they unloaded a lifting
     foot within 10 ms and the robot bounced off the ground) this fails; so it
     does when the ramping out copies the old support foot's proportional term
-    onto the landed foot (2.5 deg from one tick to the next)."""
+    onto the landed foot (1.65 deg from one tick to the next)."""
     import math
 
     from controller.motion.pattern_io import builtin_cached
@@ -232,14 +240,7 @@ def test_the_feet_commands_have_no_step_at_a_change_of_support(kin):
     prev = prev_support = None
     at_switch, within = [], []
     start = 400
-    for _ in range(start + int(0.6 * pat.duration / 0.005)):
-        s = emu.sensors()
-        core.last_tick = s.tick
-        if s.tick == start:
-            core.queued, core.queued_name = ("file", pat), "walk"
-        emu.set_command(core.step(s))
-        emu.step()
-        assert core.state != "fallen", core.reason
+    for _ in walk_ticks(core, emu, pat, start, start + int(0.6 * pat.duration / 0.005)):
         log = core.stab.log
         if core.state != "walking" or log.get("foot_mod_r") is None:
             continue
