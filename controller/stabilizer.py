@@ -344,9 +344,9 @@ class Stabilizer:
         self._g_meas = G_m
         Rg = G_m.rotation().T
         pr_g, pl_g = G_m.to_local(fm.p_r), G_m.to_local(fm.p_l)
-        Rr_g, Rl_g = Rg @ fm.rot_r, Rg @ fm.rot_l
-        fr_g, fl_g = Rr_g @ f_r, Rl_g @ f_l
-        tr_g, tl_g = Rr_g @ t_r, Rl_g @ t_l
+        Rr_g, Rl_g = Rg.dot(fm.rot_r), Rg.dot(fm.rot_l)
+        fr_g, fl_g = Rr_g.dot(f_r), Rl_g.dot(f_l)
+        tr_g, tl_g = Rr_g.dot(t_r), Rl_g.dot(t_l)
         zmp, fz = zmp_of_wrenches([pr_g, pl_g], [fr_g, fl_g], [tr_g, tl_g], fz_min=self.thresholds.contact_n)
         com_g = G_m.to_local(fm.com)
         if st.com is None:
@@ -398,7 +398,7 @@ class Stabilizer:
                 split=g.torque_split,
             )
             # foot torque targets in each sole's frame (reaction torques about the sole point)
-            tau_refs = tau_ref_r, tau_ref_l = Rr_g.T @ dist.tau_r, Rl_g.T @ dist.tau_l
+            tau_refs = tau_ref_r, tau_ref_l = Rr_g.T.dot(dist.tau_r), Rl_g.T.dot(dist.tau_l)
             lp = self.landing_params
             touch = lp.touch_n
             # a support foot tracks its target; a swing foot in contact with the
@@ -444,8 +444,8 @@ class Stabilizer:
             dyaw = G_d.yaw - G_m.yaw  # measured world -> pattern world
             grad_r = rotate_gradient(st.slope.r, dyaw)
             grad_l = rotate_gradient(st.slope.l, dyaw)
-            base_r = tilt_of_gradient(grad_r) @ fr.rot_r
-            base_l = tilt_of_gradient(grad_l) @ fr.rot_l
+            base_r = tilt_of_gradient(grad_r).dot(fr.rot_r)
+            base_l = tilt_of_gradient(grad_l).dot(fr.rot_l)
             st.z_ctrl = force_difference_step(
                 st.z_ctrl,
                 dist.f_r[2],
@@ -483,7 +483,7 @@ class Stabilizer:
             if st.follow_w > 0.0:
                 if support != "double":  # the support foot's modification now
                     rot_sup_ref, rot_sup_mod = (base_l, out.rot_l) if support == "left" else (base_r, out.rot_r)
-                    st.follow_rot = rot_sup_mod @ rot_sup_ref.T
+                    st.follow_rot = rot_sup_mod.dot(rot_sup_ref.T)
                 # after touchdown, the last one of the swing, held: in double
                 # support the old support foot's modification carries its
                 # proportional term (foot_p_double), which is not the body's turn
@@ -652,11 +652,11 @@ def _follow(out: Frames, swing: str, p_sup: np.ndarray, rot_mod: np.ndarray, w: 
     (0..1) along its rotation vector."""
     dR = rot_mod if w >= 1.0 else exp_so3(w * log_so3(rot_mod))
     if swing == "r":
-        out.p_r = p_sup + dR @ (out.p_r - p_sup)
-        out.rot_r = dR @ out.rot_r
+        out.p_r = p_sup + dR.dot(out.p_r - p_sup)
+        out.rot_r = dR.dot(out.rot_r)
     else:
-        out.p_l = p_sup + dR @ (out.p_l - p_sup)
-        out.rot_l = dR @ out.rot_l
+        out.p_l = p_sup + dR.dot(out.p_l - p_sup)
+        out.rot_l = dR.dot(out.rot_l)
 
 
 def gains_with(g: Gains, **kw: Any) -> Gains:

@@ -122,12 +122,12 @@ def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: 
     """
     w = np.asarray(gyro, dtype=float) - state.bias
     dR = exp_so3(w * dt)
-    R = state.rot @ dR
+    R = state.rot.dot(dR)
     F = np.zeros((6, 6))
     F[:3, :3] = dR.T
     F[0, 3] = F[1, 4] = F[2, 5] = -dt
     F[3, 3] = F[4, 4] = F[5, 5] = 1.0
-    Pn = F @ state.cov @ F.T
+    Pn = F.dot(state.cov).dot(F.T)
     qa = params.gyro_noise**2 * dt
     qb = params.bias_walk**2 * dt
     for i in range(3):
@@ -169,16 +169,16 @@ def attitude_update(
     base = params.accel_dir_noise_rest if at_rest else params.accel_dir_noise
     sigma = base + params.accel_dyn_gain * abs(na / G - 1.0)
     P = state.cov
-    PHt = P[:, :3] @ Sk.T  # (6, 3) = P H^T
-    S = Sk @ PHt[:3]
+    PHt = P[:, :3].dot(Sk.T)  # (6, 3) = P H^T
+    S = Sk.dot(PHt[:3])
     s2 = sigma * sigma
     S[0, 0] += s2
     S[1, 1] += s2
     S[2, 2] += s2
-    K = PHt @ inv3(S)
-    dx = K @ innov
+    K = PHt.dot(inv3(S))
+    dx = K.dot(innov)
     R_new = _turned_orthonormal(rows, dx[:3].tolist())
-    Pn = P - K @ PHt.T  # (I - K H) P
+    Pn = P - K.dot(PHt.T)  # (I - K H) P
     Pn += Pn.T  # symmetric again
     Pn *= 0.5
     return AttitudeState(R_new, state.bias + dx[3:], Pn)

@@ -319,10 +319,10 @@ class Kinematics:
             pin.updateFramePlacements(m, d)
             Mr, Ml, Mc = d.oMf[self.f_r], d.oMf[self.f_l], d.oMf[self.f_c]
             e[0:3] = target.p_r - Mr.translation
-            e[3:6] = pin.log3(target.rot_r @ Mr.rotation.T)
+            e[3:6] = pin.log3(target.rot_r.dot(Mr.rotation.T))
             e[6:9] = target.p_l - Ml.translation
-            e[9:12] = pin.log3(target.rot_l @ Ml.rotation.T)
-            e[12:15] = pin.log3(target.rot_c @ Mc.rotation.T)
+            e[9:12] = pin.log3(target.rot_l.dot(Ml.rotation.T))
+            e[12:15] = pin.log3(target.rot_c.dot(Mc.rotation.T))
             err = float(np.linalg.norm(e))
             if err < tol:
                 it -= 1

@@ -57,4 +57,4 @@ def chest_posture_step(
 
 def modified_chest_rotation(rot_chest_ref_to_world: np.ndarray, state: ChestState) -> np.ndarray:
     """Eq. (3): R_C^d* = R_C^d R_rpy(dphi, dtheta, 0)."""
-    return rot_chest_ref_to_world @ rpy(state.droll, state.dpitch, 0.0)
+    return rot_chest_ref_to_world.dot(rpy(state.droll, state.dpitch, 0.0))

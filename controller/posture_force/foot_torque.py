@@ -181,4 +181,4 @@ def foot_tilts(
 
 def modified_foot_rotation(rot_foot_ref_to_world: np.ndarray, dphi: float, dtheta: float) -> np.ndarray:
     """Eq. (15): R_i^d* = R_i^d R_rpy(dphi_i, dtheta_i, 0)."""
-    return rot_foot_ref_to_world @ rpy(dphi, dtheta, 0.0)
+    return rot_foot_ref_to_world.dot(rpy(dphi, dtheta, 0.0))

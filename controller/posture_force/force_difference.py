@@ -69,4 +69,4 @@ def pelvis_roll(z_ctrl: float, hip_distance: float) -> float:
 
 def modified_pelvis_rotation(rot_pelvis_ref_to_world: np.ndarray, phi_ctrl: float) -> np.ndarray:
     """Eq. (21): R_B^d* = R_B^d R_rpy(phi_ctrl, 0, 0)."""
-    return rot_pelvis_ref_to_world @ rpy(phi_ctrl, 0.0, 0.0)
+    return rot_pelvis_ref_to_world.dot(rpy(phi_ctrl, 0.0, 0.0))
