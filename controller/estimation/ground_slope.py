@@ -47,6 +47,13 @@ COP_MARGIN_M = 0.025
 """...and with its centre of pressure at least this far inside every sole edge, m."""
 EDGE_MARGIN_M = 0.01
 """A foot whose centre of pressure is this close to an edge of its sole stands on that edge, m."""
+SEARCH_MARGIN_M = COP_MARGIN_M
+"""The edge search (:func:`edge_search_step`) reads a landing foot as standing
+on an edge while its centre of pressure is this close to it, m: the
+complement of :func:`flat_contact`'s margin, so that a loaded landing foot
+either lies flat or stands on an edge. At :data:`EDGE_MARGIN_M` a light,
+rising load's centre of pressure 1-2 cm inside the edge read as a flat
+landing, or ended a search a tick after it began (docs/equations.md)."""
 SWING_T_S = 0.1
 """Time constant of a swing foot's estimate moving to the support foot's, s."""
 LANDING_FROM = 0.5
@@ -176,11 +183,11 @@ def edge_search_step(
         return
     if es.airborne and fz >= latch_n and cop is not None:
         es.airborne, es.t = False, 0.0
-        es.edge = sole_edge(cop, sole_x, sole_y) if landing else (0, 0)
+        es.edge = sole_edge(cop, sole_x, sole_y, SEARCH_MARGIN_M) if landing else (0, 0)
     if es.edge == (0, 0) or cop is None:
         return
     es.t += dt
-    cx, cy = sole_edge(cop, sole_x, sole_y)
+    cx, cy = sole_edge(cop, sole_x, sole_y, SEARCH_MARGIN_M)
     ex, ey = es.edge
     es.edge = ex, ey = (ex if cx == ex else 0), (ey if cy == ey else 0)
     if (ex == 0 and ey == 0) or es.t > t_max:

@@ -141,6 +141,20 @@ def test_the_search_stops_when_the_sole_lies_flat_or_after_its_time():
     assert es.edge == (0, 0)
 
 
+def test_a_landing_centre_of_pressure_short_of_the_flat_margin_reads_as_an_edge():
+    """A loaded landing foot lies flat (flat_contact: CoP 25 mm inside every edge)
+    or stands on an edge: a CoP 15 mm inside the left edge starts a search, and
+    one that dithers 10-18 mm inside it, as a light, rising load's does, keeps
+    it going; 30 mm inside, the sole lies flat and the search ends."""
+    assert not flat_contact(200.0, np.array([0.0, 0.04]), WEIGHT, SOLE_X, SOLE_Y)
+    g, es = _search([None] + [(0.0, 0.04)] * 5)
+    assert g[-1] == pytest.approx([0.0, 0.3 * DT * 5], abs=1e-12) and es.edge == (0, 1)
+    g, es = _search([None] + [(0.0, 0.045), (0.0, 0.037), (0.0, 0.05), (0.0, 0.041)] * 5)
+    assert g[-1] == pytest.approx([0.0, 0.3 * DT * 20], abs=1e-12) and es.edge == (0, 1)
+    g, es = _search([None] + [(0.0, 0.045)] * 5 + [(0.0, 0.025)] + [(0.0, 0.045)] * 5)
+    assert g[-1] == pytest.approx([0.0, 0.3 * DT * 5], abs=1e-12) and es.edge == (0, 0)
+
+
 def test_no_search_without_a_landing_or_when_off():
     # standing on an edge without having been in the air (a push, a weight shift)
     g, _ = _search([(0.0, 0.05)] * 20, airborne=False)
