@@ -279,7 +279,11 @@ def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path, 
     walk is bit for bit that of the sequential lockstep, tick by tick, and no
     tick is skipped. The pipelined run starts from an empty pattern cache, so
     its controller stalls for seconds at the walk's start while the pattern is
-    generated, and the emulator, a tick ahead, republishes meanwhile."""
+    generated, and the emulator, a tick ahead, republishes meanwhile. Six steps,
+    so that the generation is long enough for that premise to hold on any
+    load: with two, 0.6 s of generation left 50 republished sensor ticks
+    against 38 alone and 49 against 48 in the full suite (2026-12-21); with
+    six, 90 against 43."""
     from liptrack.lab.run import RunOptions, run_scenario
 
     monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path / "cache"))
@@ -287,7 +291,7 @@ def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path, 
     off.write_text("[sim]\npipeline = false\n")
     runs, republished = {}, {}
     for name, cfg in (("pipelined", None), ("sequential", str(off))):
-        r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 2}, keep_data=True, config=cfg))
+        r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 6}, keep_data=True, config=cfg))
         assert r.ok and not r.fell, (name, r.error)
         assert r.sensor_gaps == r.data["tele"][-1].sensor_gaps == 0, name
         runs[name] = {t.tick: t for t in r.data["truth"]}
