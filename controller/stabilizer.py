@@ -496,7 +496,7 @@ class Stabilizer:
                 rise = 0.0
                 if support != "double" and ref.next_foot is not None:
                     p_sup, grad_sup = (fr.p_l, grad_l) if support == "left" else (fr.p_r, grad_r)
-                    rise = float(grad_sup @ (ref.next_foot[0][:2] - p_sup[:2]))
+                    rise = float(grad_sup.dot(ref.next_foot[0][:2] - p_sup[:2]))
             if g.force_method == "ankle_height":  # eqs. (19)-(20), Fig. 7a
                 phi = 0.0
                 zr, zl = ankle_heights(out.p_r[2], out.p_l[2], st.z_ctrl)
@@ -610,8 +610,8 @@ class Stabilizer:
             landing=None if land is None else (land.dz_r, land.dz_l, land.dz_body),
             foot_r=st.feet.r,
             foot_l=st.feet.l,
-            foot_mod_r=None if dist is None else rpy_of(fr.rot_r.T @ out.rot_r)[:2],
-            foot_mod_l=None if dist is None else rpy_of(fr.rot_l.T @ out.rot_l)[:2],
+            foot_mod_r=None if dist is None else rpy_of(fr.rot_r.T.dot(out.rot_r))[:2],
+            foot_mod_l=None if dist is None else rpy_of(fr.rot_l.T.dot(out.rot_l))[:2],
             z_ctrl=st.z_ctrl,
             pelvis_roll=phi,
             chest=(st.chest.droll, st.chest.dpitch),
