@@ -1,5 +1,7 @@
 """Configuration: the file equals the defaults; bad files name the field."""
 
+from dataclasses import replace
+
 import pytest
 
 from liptrack.config import DEFAULT_CONFIG_FILE, Config, load_config
@@ -14,8 +16,6 @@ def test_rough_ground_preset_is_the_defaults_with_a_softer_foot_damping():
     """config/rough-ground.toml (README, docs/equations.md "The feet's D on
     rough ground"): eq. (14)'s D at 100 N m s/rad on both feet and axes, and
     nothing else changed, as its header and the docs say."""
-    from dataclasses import replace
-
     preset = load_toml(DEFAULT_CONFIG_FILE.parent / "rough-ground.toml", Config)
     d = Config()
     g = d.controller.gains
