@@ -75,6 +75,7 @@ from controller.posture_force.force_difference import (
     modified_pelvis_rotation,
     pelvis_roll,
 )
+from controller.posture_force.notch import NotchCoeffs, NotchState, notch_coeffs, notch_step
 from controller.posture_force.zmp_distributor import distribute
 from liptrack.maths.geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
 from liptrack.maths.ramps import smoothstep
@@ -119,6 +120,8 @@ class StabilizerState:
     last_zmp: np.ndarray | None = None
     rest_acc_base: np.ndarray | None = None  # (2,) low-pass of the LIPM's CoM acceleration, m/s^2
     tick: int = 0
+    notch: NotchState = field(default_factory=lambda: NotchState(4))
+    """The notch on eq. (14)'s measured torques (foot_notch_hz): right x, y, left x, y."""
 
 
 @dataclass
@@ -161,6 +164,10 @@ class Stabilizer:
         self.state = StabilizerState()
         self.log: dict[str, Any] = {}
         self._tail: Callable[[], None] | None = None
+        self.test_input: tuple[float, float] = (0.0, 0.0)
+        """An identification input added to the right foot's tilt of eq. (15),
+        (roll, pitch) in rad, set before each cycle by the one who identifies
+        the foot torque loop (:mod:`liptrack.lab.foot_loop`); zero otherwise."""
         """The last cycle's :meth:`_fill_log`, for :meth:`finish_log` (None: done)."""
         self.set_gains(gains or Gains())
 
@@ -191,6 +198,21 @@ class Stabilizer:
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
         self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
+        self._notch: tuple[tuple[float, float, float], NotchCoeffs] | None = None
+
+    def _notched(self, t_r: np.ndarray, t_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The feet's measured torques (x, y, z; N m) with their x and y through
+        the notch of ``foot_notch_hz`` (unchanged when it is 0: off)."""
+        g, ns = self.gains, self.state.notch
+        if g.foot_notch_hz <= 0.0:
+            ns.reset()  # switched on later, it starts at rest on the torques of then
+            return t_r, t_l
+        # (below the Nyquist frequency of a cycle that spans missed ticks too)
+        key = (min(g.foot_notch_hz, 0.45 / self.h), g.foot_notch_q, self.h)
+        if self._notch is None or self._notch[0] != key:
+            self._notch = (key, notch_coeffs(*key))
+        y = notch_step(ns, [float(t_r[0]), float(t_r[1]), float(t_l[0]), float(t_l[1])], self._notch[1])
+        return np.array([y[0], y[1], t_r[2]]), np.array([y[2], y[3], t_l[2]])
 
     def reset(self) -> None:
         self.state = StabilizerState()
@@ -403,8 +425,10 @@ class Stabilizer:
             touch = lp.touch_n
             # a support foot tracks its target; a swing foot in contact with the
             # ground complies with it (zero torque); in the air it returns to neutral
-            ref_r = tau_ref_r if poly_r is not None else (np.zeros(3) if f_r[2] > touch else t_r)
-            ref_l = tau_ref_l if poly_l is not None else (np.zeros(3) if f_l[2] > touch else t_l)
+            # the torques eq. (14) feeds back, through the notch (foot_notch_hz)
+            tq_r, tq_l = self._notched(t_r, t_l)
+            ref_r = tau_ref_r if poly_r is not None else (np.zeros(3) if f_r[2] > touch else tq_r)
+            ref_l = tau_ref_l if poly_l is not None else (np.zeros(3) if f_l[2] > touch else tq_l)
             # the long standing T only while the pattern stands still (foot_t_standing)
             on_r = poly_r is not None or f_r[2] > touch
             on_l = poly_l is not None or f_l[2] > touch
@@ -421,7 +445,7 @@ class Stabilizer:
                 not at_rest and on_edge(float(f_l[2]), cop_l, touch, SOLE_X, SOLE_Y),
             )
             st.feet = foot_torque_step(
-                st.feet, ref_r, t_r, ref_l, t_l, self.foot_params, self.h, standing, contact, edge
+                st.feet, ref_r, tq_r, ref_l, tq_l, self.foot_params, self.h, standing, contact, edge
             )
             # the ground's inclination under each foot (liptrack's addition,
             # controller/estimation/ground_slope.py): each foot's reference is
@@ -464,7 +488,10 @@ class Stabilizer:
             kp = g.foot_p_double if support == "double" else 0.0
             lim = self.foot_params.limit_rad
             # (a change of kp, at a change of support or live, is handed to eq. (14)'s state)
-            st.feet, tilt_r, tilt_l = foot_tilts(st.feet, ref_r, t_r, ref_l, t_l, kp, lim)
+            st.feet, tilt_r, tilt_l = foot_tilts(st.feet, ref_r, tq_r, ref_l, tq_l, kp, lim)
+            ti = self.test_input
+            if ti[0] or ti[1]:  # an identification input (liptrack/lab/foot_loop.py)
+                tilt_r = (tilt_r[0] + ti[0], tilt_r[1] + ti[1])
             out.rot_r = modified_foot_rotation(base_r, *tilt_r)
             out.rot_l = modified_foot_rotation(base_l, *tilt_l)
             # In single support the body turns about the support foot by the

@@ -38,12 +38,12 @@ class Gains:
     """Chest posture gain k_C, 1/s (eqs. 1-2)."""
     t_c: float = 2.0
     """Chest posture time constant T_C, s."""
-    foot_d_r_roll: float = 150.0
+    foot_d_r_roll: float = 120.0
     """Right foot torque damping D about the sole's x axis, N m / (rad/s) (eq. 16)."""
-    foot_d_r_pitch: float = 150.0
+    foot_d_r_pitch: float = 120.0
     """Right foot torque damping D about the sole's y axis, N m / (rad/s) (eq. 17)."""
-    foot_d_l_roll: float = 150.0
-    foot_d_l_pitch: float = 150.0
+    foot_d_l_roll: float = 120.0
+    foot_d_l_pitch: float = 120.0
     foot_t_r_roll: float = 0.5
     """Right foot roll time constant T back to neutral, s (eq. 14)."""
     foot_t_r_pitch: float = 0.5
@@ -72,6 +72,13 @@ class Gains:
     the ankle's stiffness at once. 2.5e-4 (about 0.43 / K, K = 1714 N m/rad
     the ankle servo and sole bush in series) was chosen on tuning seeds 0-4
     (docs/equations.md)."""
+    foot_notch_hz: float = 5.5
+    """Centre frequency of a notch on the measured foot torques that eq. (14)
+    feeds back, Hz; 0: off (liptrack's addition,
+    controller/posture_force/notch.py). The torque reference and every other
+    use of the torques (the measured ZMP, the edge tests) are not filtered."""
+    foot_notch_q: float = 1.0
+    """Quality factor of that notch: its centre frequency over its -3 dB width."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -193,6 +200,8 @@ SPECS: dict[str, Spec] = {
         "rad/(N m)",
         "proportional gain of the foot torque control in double support (added to eq. 14; 0: eq. 14 alone)",
     ),
+    "foot_notch_hz": Spec("float", 0.0, 90.0, "Hz", "notch on the measured foot torques eq. (14) feeds back (0: off)"),
+    "foot_notch_q": Spec("float", 0.1, 20.0, "", "quality factor of that notch (centre over -3 dB width)"),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
     "com_follow": Spec("float", 0.0, 1.0, "", "share of the CoM deviation the commanded pelvis follows (0: paper)"),

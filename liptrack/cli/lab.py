@@ -19,7 +19,18 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         "record its sessions under DIR/sessions, write DIR/NAME.json and PNG plots.",
     )
     p.add_argument(
-        "name", choices=["step-response", "walk", "turn", "pavement", "push-sweep", "robustness", "terrain", "all"]
+        "name",
+        choices=[
+            "step-response",
+            "foot-loop",
+            "walk",
+            "turn",
+            "pavement",
+            "push-sweep",
+            "robustness",
+            "terrain",
+            "all",
+        ],
     )
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
@@ -157,7 +168,7 @@ def _print_figures(name: str, figs: dict) -> None:
 
     def add(prefix: str, d: dict) -> None:
         for k, v in d.items():
-            if k in ("trials", "data"):
+            if k in ("trials", "data", "curves"):
                 continue
             if isinstance(v, dict):
                 add(f"{prefix}{k}.", v)

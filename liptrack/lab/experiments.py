@@ -25,7 +25,7 @@ from liptrack import wire
 from liptrack.lab.batch import Pool, RayPool
 from liptrack.lab.run import RunOptions, RunResult, run_scenario
 
-EXPERIMENTS = ("step-response", "walk", "turn", "pavement", "push-sweep", "robustness", "terrain")
+EXPERIMENTS = ("step-response", "foot-loop", "walk", "turn", "pavement", "push-sweep", "robustness", "terrain")
 DT = 0.005
 MASS = 43.0
 Z_C = 0.87
@@ -878,6 +878,10 @@ def run_experiment(
             return run_experiment(name, out, seed, progress, workers, short, own, seeds, plants, apply)
     if name == "step-response":
         figs = step_response(out, seed, progress, apply)
+    elif name == "foot-loop":
+        from liptrack.lab.foot_loop import foot_loop
+
+        figs = foot_loop(out, seed, progress, short)
     elif name == "walk":
         figs = walk(out, seed, progress, short)
     elif name == "turn":
@@ -941,6 +945,18 @@ def summary_markdown(figs: dict[str, Any]) -> str:
             "![](step-response.png)",
             "",
         ]
+    fl = figs.get("foot-loop")
+    if fl:
+        L += ["## The foot torque loop in single support (eq. 14), identified", ""]
+        for name, hz in (("config", fl["foot_notch_hz"]), ("compared", fl["compared_notch_hz"])):
+            for axis in ("roll", "pitch"):
+                d = fl[f"{name}_{axis}"]
+                L.append(
+                    f"* notch {hz:g} Hz (0: off), {axis}: input sensitivity peak |S| {d['est_s_peak']:.2f} "
+                    f"at {d['est_s_peak_hz']:.1f} Hz (loop gain {d['est_l_at_peak']:.2f}, "
+                    f"{d['est_l_phase_at_peak_deg']:.0f} deg), {d['windows']} windows"
+                )
+        L += ["", "![](foot-loop.png)", ""]
     for n, title in (("walk", "Walk (Fig. 11-13)"), ("turn", "Turn (Fig. 14-16)")):
         w = figs.get(n)
         if w:

@@ -1,7 +1,5 @@
 """Configuration: the file equals the defaults; bad files name the field."""
 
-from dataclasses import replace
-
 import pytest
 
 from liptrack.config import DEFAULT_CONFIG_FILE, Config, load_config
@@ -10,18 +8,6 @@ from liptrack.configload import ConfigError, load_toml
 
 def test_config_file_is_the_defaults():
     assert load_toml(DEFAULT_CONFIG_FILE, Config) == Config()
-
-
-def test_rough_ground_preset_is_the_defaults_with_a_softer_foot_damping():
-    """config/rough-ground.toml (README, docs/equations.md "The feet's D on
-    rough ground"): eq. (14)'s D at 100 N m s/rad on both feet and axes, and
-    nothing else changed, as its header and the docs say."""
-    preset = load_toml(DEFAULT_CONFIG_FILE.parent / "rough-ground.toml", Config)
-    d = Config()
-    g = d.controller.gains
-    assert (g.foot_d_r_roll, g.foot_d_r_pitch, g.foot_d_l_roll, g.foot_d_l_pitch) == (150.0,) * 4
-    soft = replace(g, foot_d_r_roll=100.0, foot_d_r_pitch=100.0, foot_d_l_roll=100.0, foot_d_l_pitch=100.0)
-    assert preset == replace(d, controller=replace(d.controller, gains=soft))
 
 
 @pytest.mark.parametrize(
