@@ -164,11 +164,11 @@ class Stabilizer:
         self.state = StabilizerState()
         self.log: dict[str, Any] = {}
         self._tail: Callable[[], None] | None = None
+        """The last cycle's :meth:`_fill_log`, for :meth:`finish_log` (None: done)."""
         self.test_input: tuple[float, float] = (0.0, 0.0)
         """An identification input added to the right foot's tilt of eq. (15),
         (roll, pitch) in rad, set before each cycle by the one who identifies
         the foot torque loop (:mod:`liptrack.lab.foot_loop`); zero otherwise."""
-        """The last cycle's :meth:`_fill_log`, for :meth:`finish_log` (None: done)."""
         self.set_gains(gains or Gains())
 
     # ----------------------------------------------------------------- gains

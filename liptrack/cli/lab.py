@@ -16,7 +16,9 @@ def _experiment_parser(sub: argparse._SubParsersAction) -> None:
         "experiment",
         help="reproduce one of the paper's experiments (lockstep, recorded, plots)",
         description="Run an experiment of the paper in lockstep (emulator and controller processes), "
-        "record its sessions under DIR/sessions, write DIR/NAME.json and PNG plots.",
+        "record its sessions under DIR/sessions, write DIR/NAME.json and PNG plots. "
+        "foot-loop runs in-process instead (the same controller core and emulator, no network, "
+        "no session recorded): its identification input has to reach the tick at the tick.",
     )
     p.add_argument(
         "name",
