@@ -26,8 +26,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 
 @dataclass(frozen=True)
 class NotchCoeffs:
@@ -71,7 +69,7 @@ class NotchState:
     __slots__ = ("hist", "primed")
 
     def __init__(self, n: int) -> None:
-        self.hist = np.zeros((n, 4))
+        self.hist = [[0.0] * 4 for _ in range(n)]
         self.primed = False
 
     def reset(self) -> None:
@@ -83,12 +81,12 @@ def notch_step(state: NotchState, x: list[float], c: NotchCoeffs) -> list[float]
     h = state.hist
     if not state.primed:
         for i, v in enumerate(x):
-            h[i, :] = v
+            h[i] = [v, v, v, v]
         state.primed = True
     out = []
     for i, v in enumerate(x):
-        x1, x2, y1, y2 = h[i].tolist()
+        x1, x2, y1, y2 = h[i]
         y = c.b0 * v + c.b1 * x1 + c.b2 * x2 - c.a1 * y1 - c.a2 * y2
-        h[i, 0], h[i, 1], h[i, 2], h[i, 3] = v, x1, y, y1
+        h[i] = [v, x1, y, y1]
         out.append(y)
     return out

@@ -184,20 +184,21 @@ def foot_loop(out: Path, seed: int = 0, progress: Any = None, short: bool = Fals
 
 
 def _plot(figs: dict[str, Any], path: Path) -> None:
-    import matplotlib
+    from liptrack.lab.experiments import _plt
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _plt()
     fig, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
-    label = {"config": f"notch {figs['foot_notch_hz']:g} Hz", "compared": f"notch {figs['compared_notch_hz']:g} Hz"}
+
+    def notch_label(hz: float) -> str:
+        return f"notch {hz:g} Hz" if hz > 0.0 else "notch off"
+
+    label = {"config": notch_label(figs["foot_notch_hz"]), "compared": notch_label(figs["compared_notch_hz"])}
     for col, axis in enumerate(AXES):
         for name, style in (("config", "k"), ("compared", "r--")):
             d = figs[f"{name}_{axis}"]["curves"]
-            lab = label[name] + (" (0: off)" if "0 Hz" in label[name] else "")
-            axes[0, col].semilogy(d["f_hz"], d["est_p_abs_nm_per_rad"], style, label=lab)
+            axes[0, col].semilogy(d["f_hz"], d["est_p_abs_nm_per_rad"], style, label=label[name])
             axes[1, col].plot(d["f_hz"], d["est_p_phase_deg"], style)
-            axes[2, col].plot(d["f_hz"], d["est_s_abs"], style, label=lab)
+            axes[2, col].plot(d["f_hz"], d["est_s_abs"], style, label=label[name])
         axes[0, col].set_title(f"right foot {axis}, single support: commanded tilt -> F/T torque")
         axes[0, col].set_ylabel("|P| [N m/rad]")
         axes[1, col].set_ylabel("phase P [deg]")
