@@ -348,7 +348,7 @@ class Stabilizer:
         self.estimate(gyro, accel, acc_ref, self._body_still(at_rest))
         assert st.attitude is not None
         R_b = st.attitude.rot
-        qm = kin.configuration(q, np.zeros(3), R_b)
+        qm = kin.configuration(q, None, R_b)  # the pelvis at the origin (the neutral's)
         fm = kin.frames(qm)
         _p_ft_r, R_ft_r = kin.frame_placement(kin.f_ft_r)
         _p_ft_l, R_ft_l = kin.frame_placement(kin.f_ft_l)

@@ -123,17 +123,34 @@ def attitude_predict(state: AttitudeState, gyro: np.ndarray, dt: float, params: 
     w = np.asarray(gyro, dtype=float) - state.bias
     dR = exp_so3(w * dt)
     R = state.rot.dot(dR)
-    F = np.zeros((6, 6))
+    F0, Q = _transition(dt, params)
+    F = F0.copy()
     F[:3, :3] = dR.T
-    F[0, 3] = F[1, 4] = F[2, 5] = -dt
-    F[3, 3] = F[4, 4] = F[5, 5] = 1.0
     Pn = F.dot(state.cov).dot(F.T)
-    qa = params.gyro_noise**2 * dt
-    qb = params.bias_walk**2 * dt
-    for i in range(3):
-        Pn[i, i] += qa
-        Pn[3 + i, 3 + i] += qb
+    Pn[_DIAG6] += Q
     return AttitudeState(R, state.bias, Pn)
+
+
+_DIAG6 = (np.arange(6), np.arange(6))
+_TRANSITIONS: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _transition(dt: float, params: AttitudeParams) -> tuple[np.ndarray, np.ndarray]:
+    """F of :func:`attitude_predict` but its rotation block (zero there), and
+    the diagonal of Q, for ``dt`` s: cached, since dt takes few values."""
+    key = (dt, params.gyro_noise, params.bias_walk)
+    got = _TRANSITIONS.get(key)
+    if got is None:
+        F = np.zeros((6, 6))
+        F[0, 3] = F[1, 4] = F[2, 5] = -dt
+        F[3, 3] = F[4, 4] = F[5, 5] = 1.0
+        qa = params.gyro_noise**2 * dt
+        qb = params.bias_walk**2 * dt
+        got = (F, np.array([qa, qa, qa, qb, qb, qb]))
+        if len(_TRANSITIONS) > 64:
+            _TRANSITIONS.clear()
+        _TRANSITIONS[key] = got
+    return got
 
 
 def attitude_update(
@@ -149,15 +166,18 @@ def attitude_update(
     ``at_rest``: the body is known to be still (trust the accelerometer).
     H = [[h]x, 0] with h = R^T up, the predicted direction of the reading.
     """
-    a0, a1, a2 = (float(x) for x in accel)
+    a0, a1, a2 = accel.tolist() if isinstance(accel, np.ndarray) else (float(x) for x in accel)
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if na < 0.2 * G or na > 3.0 * G:
         return state  # free fall or a hard impact: no information on "up"
     ux, uy, uz = 0.0, 0.0, G
     if lin_acc_world is not None:
-        ux += float(lin_acc_world[0])
-        uy += float(lin_acc_world[1])
-        uz += float(lin_acc_world[2])
+        lx, ly, lz = (
+            lin_acc_world.tolist() if isinstance(lin_acc_world, np.ndarray) else (float(x) for x in lin_acc_world)
+        )
+        ux += lx
+        uy += ly
+        uz += lz
     nu = math.sqrt(ux * ux + uy * uy + uz * uz)
     ux, uy, uz = ux / nu, uy / nu, uz / nu
     rows = state.rot.tolist()

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from liptrack import wire
-from liptrack.maths.rotations import matrix_to_quat
+from liptrack.maths.rotations import matrix_to_quat_list
 
 ROBOT_XML = Path(__file__).resolve().parents[2] / "simrobot" / "models" / "hrp4c_like" / "robot.xml"
 
@@ -76,8 +76,14 @@ def quat_xyzw(rot: np.ndarray) -> np.ndarray:
     Not ``pin.Quaternion(R).coeffs()``: in pin 4.1 (eigenpy 3.13) that constructor leaks 80
     bytes of native memory per call (seen as the controller's steady memory
     growth in the one-hour soak, issue 10; ``tests/test_kinematics.py`` checks)."""
-    w, x, y, z = matrix_to_quat(np.asarray(rot))
+    w, x, y, z = matrix_to_quat_list(rot)
     return np.array([x, y, z, w])
+
+
+def _quat_xyzw_list(rot: np.ndarray) -> list[float]:
+    """:func:`quat_xyzw` as a list of floats (written into a configuration)."""
+    w, x, y, z = matrix_to_quat_list(rot)
+    return [x, y, z, w]
 
 
 class Kinematics:
@@ -119,7 +125,7 @@ class Kinematics:
         if p_b is not None:
             q[0:3] = p_b
         if rot_b is not None:
-            q[3:7] = quat_xyzw(rot_b)
+            q[3:7] = _quat_xyzw_list(rot_b)
         q[self.qidx] = joints
         return q
 
@@ -209,7 +215,6 @@ class Kinematics:
         """
         if not hasattr(self, "_hip"):
             self._leg_geometry()
-        joints = np.array(joints_init, dtype=float)
         # scalar arithmetic on nested lists: a 3x3 product in numpy costs a
         # microsecond of call overhead, more than its 45 flops in Python
         (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = target.rot_b.tolist()
@@ -218,9 +223,10 @@ class Kinematics:
         cmax = (A + Bl) * (1.0 - 1e-9)
         cmin = abs(A - Bl) + 1e-6
         out_of_reach = False
-        for sl, hip_b, a_s, ps, Rf in (
-            (LEG_R, self._hip["r"], self._ankle_to_sole["r"], target.p_r, target.rot_r),
-            (LEG_L, self._hip["l"], self._ankle_to_sole["l"], target.p_l, target.rot_l),
+        sol: list[float] = []  # the 15 IK joints in order: right leg, left leg, waist
+        for hip_b, a_s, ps, Rf in (
+            (self._hip["r"], self._ankle_to_sole["r"], target.p_r, target.rot_r),
+            (self._hip["l"], self._ankle_to_sole["l"], target.p_l, target.rot_l),
         ):
             (f00, f01, f02), (f10, f11, f12), (f20, f21, f22) = Rf.tolist()
             h0, h1, h2 = hip_b
@@ -264,7 +270,7 @@ class Kinematics:
             cz, sz = math.cos(hip_yaw), math.sin(hip_yaw)
             hip_roll = math.atan2(n21, -n01 * sz + n11 * cz)
             hip_pitch = math.atan2(-n20, n22)
-            joints[sl] = (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
+            sol += (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
         # Rw = Rb^T R_chest = Rz(yaw) Ry(pitch) Rx(roll)
         (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = target.rot_c.tolist()
         w00 = b00 * c00 + b10 * c10 + b20 * c20
@@ -273,14 +279,18 @@ class Kinematics:
         w21 = b02 * c01 + b12 * c11 + b22 * c21
         w22 = b02 * c02 + b12 * c12 + b22 * c22
         pitch = math.atan2(-w20, math.hypot(w21, w22))
-        joints[WAIST] = (math.atan2(w10, w00), pitch, math.atan2(w21, w22))
-        if not hasattr(self, "_ik_lo"):
-            self._ik_lo, self._ik_hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
-            self._ik_lo_e, self._ik_hi_e = self._ik_lo - 1e-12, self._ik_hi + 1e-12
-        sub = joints[IK_JOINTS]
-        clamped = bool((sub < self._ik_lo_e).any() or (sub > self._ik_hi_e).any())
+        sol += (math.atan2(w10, w00), pitch, math.atan2(w21, w22))
+        if not hasattr(self, "_ik_lim"):
+            lo, hi = self.lower[IK_JOINTS], self.upper[IK_JOINTS]
+            self._ik_lim = list(zip(lo.tolist(), hi.tolist(), (lo - 1e-12).tolist(), (hi + 1e-12).tolist()))
+        # the joint limits, checked (with 1e-12 rad of slack) and applied in
+        # scalar arithmetic too
+        lim = self._ik_lim
+        clamped = any(v < lo_e or v > hi_e for v, (_, _, lo_e, hi_e) in zip(sol, lim))
         if clamped:
-            joints[IK_JOINTS] = np.clip(sub, self._ik_lo, self._ik_hi)
+            sol = [min(max(v, lo), hi) for v, (lo, hi, _, _) in zip(sol, lim)]
+        joints = np.array(joints_init, dtype=float)
+        joints[: len(sol)] = sol
         return joints, clamped or out_of_reach
 
     def ik_numeric(

@@ -90,6 +90,11 @@ def quats_to_matrices(q: np.ndarray) -> np.ndarray:
 
 def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] (w >= 0) of a rotation matrix."""
+    return np.array(matrix_to_quat_list(R))
+
+
+def matrix_to_quat_list(R: np.ndarray) -> list[float]:
+    """:func:`matrix_to_quat` as a list of floats [w, x, y, z] (no array)."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R).tolist()
     t = r00 + r11 + r22
     if t > 0:
@@ -107,7 +112,7 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if q[0] < 0:
         n = -n
-    return np.array([q[0] / n, q[1] / n, q[2] / n, q[3] / n])
+    return [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 
 
 def cross3(a, b) -> np.ndarray:
