@@ -90,28 +90,26 @@ def foot_torque_step(
     so its modification returns to neutral with time constant T.
     """
     lim = params.limit_rad
+    ts, tc, de = params.t_standing, params.t_contact, params.d_edge
     out = []
-    ts, tc = params.t_standing, params.t_contact
-
-    def t_of(own: tuple[float, float], i: int) -> tuple[float, float]:
-        if ts and standing[i]:
-            return (ts, ts)
-        if tc and contact[i]:
-            return (tc, tc)
-        return own
-
-    de = params.d_edge
-
-    def d_of(own: tuple[float, float], i: int) -> tuple[float, float]:
-        return (de, de) if de and edge[i] else own
-
-    for st, tr, tm, D, T in (
-        (state.r, tau_ref_r, tau_meas_r, d_of(params.d_r, 0), t_of(params.t_r, 0)),
-        (state.l, tau_ref_l, tau_meas_l, d_of(params.d_l, 1), t_of(params.t_l, 1)),
+    for i, (st, tr, tm, D, T) in enumerate(
+        (
+            (state.r, tau_ref_r, tau_meas_r, params.d_r, params.t_r),
+            (state.l, tau_ref_l, tau_meas_l, params.d_l, params.t_l),
+        )
     ):
+        if ts and standing[i]:
+            T = (ts, ts)
+        elif tc and contact[i]:
+            T = (tc, tc)
+        if de and edge[i]:
+            D = (de, de)
+        r0, r1 = float(tr[0]), float(tr[1])
+        m0, m1 = float(tm[0]), float(tm[1])
         # floor-torque convention of the paper: negate the reaction torques
-        a = [damping_step_scalar(st[i], -float(tr[i]), -float(tm[i]), float(D[i]), float(T[i]), dt) for i in (0, 1)]
-        out.append((min(lim, max(-lim, a[0])), min(lim, max(-lim, a[1]))))
+        a0 = damping_step_scalar(st[0], -r0, -m0, float(D[0]), float(T[0]), dt)
+        a1 = damping_step_scalar(st[1], -r1, -m1, float(D[1]), float(T[1]), dt)
+        out.append((min(lim, max(-lim, a0)), min(lim, max(-lim, a1))))
     return FootTorqueState(r=out[0], l=out[1], k_p=state.k_p, p_r=state.p_r, p_l=state.p_l)
 
 
