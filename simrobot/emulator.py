@@ -85,6 +85,8 @@ class Emulator:
         self._terrain: Terrain | None = None
         self._model_seed: int | None = None
         self.mismatch: P.Mismatch | None = None
+        self._sampled: tuple[tuple[int, int], wire.Sensors] | None = None
+        """The last sensor sample and its (reset_count, tick): :meth:`sensors`."""
         self.model: mujoco.MjModel
         self.data: mujoco.MjData
         self.reset(terrain=cfg.terrain, seed=cfg.seed)
@@ -278,9 +280,22 @@ class Emulator:
     # ---------------------------------------------------------------- sensing
     def sensors(self) -> wire.Sensors:
         """The robot's sensors now, with the configured noise and biases (and,
-        on the realistic plant, drifting errors, filters, latency, quantisation)."""
-        if self.realistic:
-            return self._sensors_realistic()
+        on the realistic plant, drifting errors, filters, latency, quantisation).
+
+        Sampled once per tick, as a robot's are: reading again before the
+        next :meth:`step` (or reset) returns the same message. Each sample
+        draws noise and, on the realistic plant, advances the encoders'
+        differentiation, so a second sample of the same tick would shift the
+        noise of every later tick, and an in-process loop that reads twice
+        would no longer be the run the services make."""
+        key = (self.reset_count, self.tick)
+        if self._sampled is not None and self._sampled[0] == key:
+            return self._sampled[1]
+        s = self._sensors_realistic() if self.realistic else self._sensors_ideal()
+        self._sampled = (key, s)
+        return s
+
+    def _sensors_ideal(self) -> wire.Sensors:
         d, n, rng = self.data, self.cfg.noise, self.rng
         nj = wire.NUM_JOINTS
         q = d.qpos[self.qadr]

@@ -51,10 +51,43 @@ def test_sensor_conventions_standing():
 
 
 def test_noise_and_bias_are_applied():
+    """Over 400 ticks standing (the noise is drawn once per tick): the gyro's
+    reading less the pelvis' true rate (it settles into its stance by a
+    millirad per second)."""
     emu = Emulator(IDEAL)
-    g = np.array([emu.sensors().gyro for _ in range(400)])
+    q0 = np.array(emu.sensors().q)
+    g = []
+    for _ in range(400):
+        g.append(np.subtract(emu.sensors().gyro, emu.truth().base_angvel))
+        emu.set_command(q0)
+        emu.step()
+    g = np.array(g)
     assert np.allclose(g.mean(axis=0), IDEAL.noise.gyro_bias_rad_s, atol=1e-3)
     assert g.std(axis=0) == pytest.approx([0.005] * 3, rel=0.2)
+
+
+@pytest.mark.parametrize("plant", ["ideal", "realistic"])
+def test_sensors_are_sampled_once_per_tick(plant):
+    """A second read of a tick's sensors is the same sample, and reading twice
+    per tick leaves every later tick's sample as one read leaves it (the noise
+    and the realistic encoders' differentiation advance once per tick), so an
+    in-process loop is the run the services make whatever it reads."""
+    cfg = replace(SimConfig(seed=5), plant=plant)
+    once, twice = Emulator(cfg), Emulator(cfg)
+    q0 = np.array(once.sensors().q)
+    prev = None
+    for _ in range(60):
+        a = wire.encode(once.sensors())
+        b = wire.encode(twice.sensors())
+        assert wire.encode(twice.sensors()) == b
+        assert a == b
+        assert a != prev  # a new sample each tick
+        prev = a
+        for emu in (once, twice):
+            emu.set_command(q0)
+            emu.step()
+    s = twice.sensors()
+    assert s.tick == 60 and any(v != 0.0 for v in s.dq)
 
 
 def test_push_moves_the_robot_and_is_reported():
