@@ -25,9 +25,7 @@ def test_an_in_process_loop_is_the_run_over_processes(tmp_path, monkeypatch):
     start request arrives before it), and the truth is the same to the bit on
     every tick both have."""
     monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path / "cache"))
-    r = run_scenario(
-        RunOptions(scenario="walk", overrides={"steps": 2}, seed=SEED, terrain=TERRAIN, keep_data=True)
-    )
+    r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 2}, seed=SEED, terrain=TERRAIN, keep_data=True))
     assert r.ok and not r.fell, r.error
     over = {t.tick: t for t in r.data["truth"]}
 
