@@ -39,15 +39,11 @@ class AttitudeParams:
     bias_walk: float = 2e-4
     """Gyro bias random walk, rad/s per sqrt(s): the gyro's own in-run drift
     (docs/robot-interface.md: 2e-4, the realistic plant's
-    `gyro_bias_walk_rad_s`). It was 2e-5, from before the plant's bias
-    drifted, and the filter then followed a drifting bias ten times too
-    slowly (report seed 302: the true x-bias moved 2.9 -> 0.0 mrad/s over 18 s
-    of walking, the estimate 3.1 -> 2.4). On tuning seeds 200-259 the two walk
-    alike (16-step pavement, tiles 47 / 48 of 60 at 2e-4 / 2e-5, flat 60 / 60,
-    the four 5 deg slopes on 200-229 120 / 119 of 120; the truth tilt error's
-    rms median 5.9 mrad for both): the tilt error follows the
-    accelerometer's turn-on bias (correlation 0.75 over seeds 200-229, flat),
-    which the IMU cannot observe."""
+    `gyro_bias_walk_rad_s`; it was 2e-5, from before the plant's bias
+    drifted). It matters little while walking, where the accelerometer's
+    0.3 rad leaves the bias barely observable: on report seed 302, whose true
+    x-bias drifted from 2.9 to 0.5 mrad/s over 18 s of flat walking, the
+    estimate went from 3.2 to 2.4 mrad/s at 2e-5 and to 2.3 at 2e-4."""
     accel_dir_noise: float = 0.3
     """Std of the accelerometer's direction in motion, rad (walking
     accelerations count as noise here, less the expected one the caller
