@@ -1,6 +1,7 @@
 """The emulator service over Zenoh (issue 2): both modes, a client driving it,
 the control queryable, the watchdog, clean shutdown."""
 
+import os
 import signal
 import time
 
@@ -277,26 +278,50 @@ def test_pipelined_lockstep_is_the_same_physics_as_one_tick_at_a_time(tmp_path, 
     """[sim] pipeline (default, with the realistic plant's 1-tick delay): the
     emulator steps tick k while the controller answers it. The truth of a short
     walk is bit for bit that of the sequential lockstep, tick by tick, and no
-    tick is skipped. The pipelined run starts from an empty pattern cache, so
-    its controller stalls for seconds at the walk's start while the pattern is
-    generated, and the emulator, a tick ahead, republishes meanwhile. Six steps,
-    so that the generation is long enough for that premise to hold on any
-    load: with two, 0.6 s of generation left 50 republished sensor ticks
-    against 38 alone and 49 against 48 in the full suite (2026-12-21); with
-    six, 90 against 43."""
+    tick is skipped, though the pipelined run's controller is stopped
+    (SIGSTOP) for 0.8 s a third of the way into the walk, so the emulator, a
+    tick ahead, waits and republishes meanwhile. (The premise used to be the
+    cold pattern cache's generation stalling the controller: once the
+    generation got faster, 6 steps left 45 republished sensor ticks against 42
+    alone and 48 against 39 in the full suite, 2026-12-21, against 90 / 43
+    before.)"""
+    from liptrack.lab import run as run_mod
     from liptrack.lab.run import RunOptions, run_scenario
 
     monkeypatch.setenv("LIPTRACK_CACHE", str(tmp_path / "cache"))
+    spawned = []
+    real_spawn = run_mod._spawn
+
+    def spawn(args, quiet):
+        p = real_spawn(args, quiet)
+        spawned.append((args, p))
+        return p
+
+    monkeypatch.setattr(run_mod, "_spawn", spawn)
+    paused = []
+
+    def pause_controller(frac):
+        if frac > 0.3 and not paused:
+            ctrl = [p for a, p in spawned if a[0] == "controller"][-1]
+            os.kill(ctrl.pid, signal.SIGSTOP)
+            try:
+                time.sleep(0.8)
+            finally:
+                os.kill(ctrl.pid, signal.SIGCONT)
+            paused.append(frac)
+
     off = tmp_path / "sequential.toml"
     off.write_text("[sim]\npipeline = false\n")
     runs, republished = {}, {}
-    for name, cfg in (("pipelined", None), ("sequential", str(off))):
-        r = run_scenario(RunOptions(scenario="walk", overrides={"steps": 6}, keep_data=True, config=cfg))
+    for name, cfg, progress in (("pipelined", None, pause_controller), ("sequential", str(off), None)):
+        opts = RunOptions(scenario="walk", overrides={"steps": 6}, keep_data=True, config=cfg, progress=progress)
+        r = run_scenario(opts)
         assert r.ok and not r.fell, (name, r.error)
         assert r.sensor_gaps == r.data["tele"][-1].sensor_gaps == 0, name
         runs[name] = {t.tick: t for t in r.data["truth"]}
         republished[name] = r.data["sim_status"].sensors_republished
-    # the premise: the pipelined run's emulator waited through the generation
+    # the premise: the pipelined run's emulator waited through the pause
+    assert paused, "the pipelined run was not paused"
     assert republished["pipelined"] > republished["sequential"] + 10, republished
     a, b = runs["pipelined"], runs["sequential"]
     common = sorted(set(a) & set(b))
