@@ -183,7 +183,8 @@ def test_liptrack_up_walks_in_realtime(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads(r.stdout)
-    assert s["plant"] == "realistic" and not s["fell"] and s["physics_errors"] == 0, s
+    brief = {k: v for k, v in s.items() if k not in ("messages", "topics")}  # what a failure should show
+    assert s["plant"] == "realistic" and not s["fell"] and s["physics_errors"] == 0, brief
     assert [p_["pattern"] for p_ in s["patterns"]] == ["walk"]
     assert s["distance_m"] > 0.5  # walking, in real time, several steps in
     assert s["com_rms_m"] is not None and s["com_rms_m"] < 0.08
