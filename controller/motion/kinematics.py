@@ -76,8 +76,7 @@ def quat_xyzw(rot: np.ndarray) -> np.ndarray:
     Not ``pin.Quaternion(R).coeffs()``: in pin 4.1 (eigenpy 3.13) that constructor leaks 80
     bytes of native memory per call (seen as the controller's steady memory
     growth in the one-hour soak, issue 10; ``tests/test_kinematics.py`` checks)."""
-    w, x, y, z = matrix_to_quat_list(rot)
-    return np.array([x, y, z, w])
+    return np.array(_quat_xyzw_list(rot))
 
 
 def _quat_xyzw_list(rot: np.ndarray) -> list[float]:
@@ -290,7 +289,7 @@ class Kinematics:
         if clamped:
             sol = [min(max(v, lo), hi) for v, (lo, hi, _, _) in zip(sol, lim)]
         joints = np.array(joints_init, dtype=float)
-        joints[: len(sol)] = sol
+        joints[IK_JOINTS] = sol
         return joints, clamped or out_of_reach
 
     def ik_numeric(
