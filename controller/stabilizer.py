@@ -43,6 +43,7 @@ from controller.estimation.attitude_kf import (
     attitude_init,
     attitude_predict,
     attitude_update,
+    attitude_update_mean,
     kinematic_body_rate,
 )
 from controller.estimation.com_estimator import ComEstimator, ComEstimatorParams, reframe
@@ -58,6 +59,7 @@ from controller.estimation.ground_slope import (
     tilt_of_gradient,
 )
 from controller.estimation.landing import LandingState, landing_step
+from controller.estimation.tilt_window import TiltWindowParams, TiltWindowState, tilt_window_step
 from controller.estimation.zmp_measure import FootSensorGeometry, foot_cop, sole_wrench, zmp_of_wrenches
 from controller.motion.kinematics import Frames, Kinematics
 from controller.posture_force.chest_posture import ChestParams, ChestState, chest_posture_step, modified_chest_rotation
@@ -122,6 +124,8 @@ class StabilizerState:
     tick: int = 0
     notch: NotchState = field(default_factory=lambda: NotchState(4))
     """The notch on eq. (14)'s measured torques (foot_notch_hz): right x, y, left x, y."""
+    tilt: TiltWindowState = field(default_factory=TiltWindowState)
+    """The walking-time "up" window (controller/estimation/tilt_window.py)."""
 
 
 @dataclass
@@ -158,6 +162,7 @@ class Stabilizer:
         self.h_ticks = 1
         """Robot ticks the current cycle spans (1 unless sensors were missed)."""
         self.att_params = attitude or AttitudeParams()
+        self.tilt_params = TiltWindowParams()
         self.foot_sensor = foot_sensor or FootSensorGeometry()
         self.thresholds = thresholds or Thresholds()
         self.landing_params = landing or LandingParams()
@@ -197,6 +202,7 @@ class Stabilizer:
             d_edge=gains.foot_d_edge or None,
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
+        self.tilt_params = replace(self.tilt_params, window_s=gains.tilt_window_s)
         self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
         self._notch: tuple[tuple[float, float, float], NotchCoeffs] | None = None
 
@@ -345,7 +351,8 @@ class Stabilizer:
             math.hypot(float(ref.com_vel[0]), float(ref.com_vel[1])) < 1e-3
             and math.hypot(float(acc_ref[0]), float(acc_ref[1])) < 1e-2
         )
-        self.estimate(gyro, accel, acc_ref, self._body_still(at_rest))
+        still = self._body_still(at_rest)
+        self.estimate(gyro, accel, acc_ref, still)
         assert st.attitude is not None
         R_b = st.attitude.rot
         qm = kin.configuration(q, None, R_b)  # the pelvis at the origin (the neutral's)
@@ -354,6 +361,16 @@ class Stabilizer:
         _p_ft_l, R_ft_l = kin.frame_placement(kin.f_ft_l)
         f_r, t_r = sole_wrench(ft_r, R_ft_r, self.foot_sensor)
         f_l, t_l = sole_wrench(ft_l, R_ft_l, self.foot_sensor)
+        tp = self.tilt_params
+        if tp.window_s > 0.0:
+            # the walking-time "up" (tilt_window.py): corrects the attitude of the next tick
+            meas = tilt_window_step(
+                st.tilt, R_b, np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float) - st.attitude.bias,
+                R_b.T.dot(fm.p_r), R_b.T.dot(fm.p_l), float(f_r[2]), float(f_l[2]), kin.mass * 9.81,
+                self.h, not still, tp,
+            )  # fmt: skip
+            if meas is not None:
+                st.attitude = attitude_update_mean(st.attitude, meas.up_in_world, meas.rot_mid, meas.length_s, tp.noise)
         t1 = time.perf_counter()
 
         support = ref.support

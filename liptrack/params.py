@@ -79,6 +79,11 @@ class Gains:
     use of the torques (the measured ZMP, the edge tests) are not filtered."""
     foot_notch_q: float = 1.0
     """Quality factor of that notch: its centre frequency over its -3 dB width."""
+    tilt_window_s: float = 1.2
+    """Length of the attitude filter's walking-time window on the
+    accelerometer, s; 0: off (liptrack's addition,
+    controller/estimation/tilt_window.py): the window's mean specific force,
+    less the pelvis' change of velocity over it from the encoders, is "up"."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -202,6 +207,9 @@ SPECS: dict[str, Spec] = {
     ),
     "foot_notch_hz": Spec("float", 0.0, 90.0, "Hz", "notch on the measured foot torques eq. (14) feeds back (0: off)"),
     "foot_notch_q": Spec("float", 0.1, 20.0, "", "quality factor of that notch (centre over -3 dB width)"),
+    "tilt_window_s": Spec(
+        "float", 0.0, 10.0, "s", "attitude filter's walking-time window on the accelerometer (0: off)"
+    ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
     "com_follow": Spec("float", 0.0, 1.0, "", "share of the CoM deviation the commanded pelvis follows (0: paper)"),

@@ -13,6 +13,11 @@ rotation pelvis-to-world R and the gyro bias b:
   when | |a| - g | is large; an expected linear acceleration (world frame) can
   be given and is subtracted.
 
+While walking, a window's mean "up" (the accelerometer's mean less the
+body's change of velocity over the window, from the encoders:
+controller/estimation/tilt_window.py) corrects the tilt and the bias once
+per window (:func:`attitude_update_mean`).
+
 Roll and pitch are observable; yaw is not (it follows the gyro and drifts
 with the z bias), which the controller tolerates: it only uses yaw relative to
 the feet, through the kinematics.
@@ -40,10 +45,11 @@ class AttitudeParams:
     """Gyro bias random walk, rad/s per sqrt(s): the gyro's own in-run drift
     (docs/robot-interface.md: 2e-4, the realistic plant's
     `gyro_bias_walk_rad_s`; it was 2e-5, from before the plant's bias
-    drifted). It matters little while walking, where the accelerometer's
-    0.3 rad leaves the bias barely observable: on report seed 302, whose true
-    x-bias drifted from 2.9 to 0.5 mrad/s over 18 s of flat walking, the
-    estimate went from 3.2 to 2.4 mrad/s at 2e-5 and to 2.3 at 2e-4."""
+    drifted). It mattered little while walking, where the accelerometer's
+    0.3 rad per tick left the bias barely observable (report seed 302: true
+    x-bias 2.9 to 0.5 mrad/s over 18 s of flat walking, estimate 3.2 to 2.4 at
+    2e-5 and 2.3 at 2e-4), before the walking-time window
+    (:func:`attitude_update_mean`) made it observable."""
     accel_dir_noise: float = 0.3
     """Std of the accelerometer's direction in motion, rad (walking
     accelerations count as noise here, less the expected one the caller
@@ -209,6 +215,40 @@ def attitude_update(
     R_new = _turned_orthonormal(rows, dx[:3].tolist())
     Pn = P - K.dot(PHt.T)  # (I - K H) P
     Pn += Pn.T  # symmetric again
+    Pn *= 0.5
+    return AttitudeState(R_new, state.bias + dx[3:], Pn)
+
+
+def attitude_update_mean(
+    state: AttitudeState, up_in_world: np.ndarray, rot_mid: np.ndarray, length_s: float, sigma: float
+) -> AttitudeState:
+    """Correct with a window's mean "up" (controller/estimation/tilt_window.py):
+    ``up_in_world``, the measured up in the estimated world, ``rot_mid`` the
+    estimate at the window's middle, ``length_s`` its length, ``sigma`` the
+    std of the measured direction (rad).
+
+    With R_true = R exp([dtheta]x), the world-frame error e = R dtheta grows
+    by -dt R db through the window, so the window saw its mean,
+    e_end + (T/2) R_mid db, and measured up = e_z + e_z x that: the horizontal
+    components are (-e_y, e_x). Both the tilt and the bias are corrected.
+    """
+    u = np.asarray(up_in_world, dtype=float)
+    y = np.array([u[0], u[1]])
+    A = state.rot
+    B = (0.5 * length_s) * np.asarray(rot_mid, dtype=float)
+    H = np.empty((2, 6))
+    H[0, :3], H[0, 3:] = -A[1], -B[1]
+    H[1, :3], H[1, 3:] = A[0], B[0]
+    P = state.cov
+    PHt = P.dot(H.T)
+    S = H.dot(PHt)
+    S[0, 0] += sigma * sigma
+    S[1, 1] += sigma * sigma
+    K = PHt.dot(np.linalg.inv(S))
+    dx = K.dot(y)
+    R_new = _turned_orthonormal(state.rot.tolist(), dx[:3].tolist())
+    Pn = P - K.dot(PHt.T)
+    Pn += Pn.T
     Pn *= 0.5
     return AttitudeState(R_new, state.bias + dx[3:], Pn)
 

@@ -131,8 +131,13 @@ def test_both_force_difference_variants_walk_ten_steps(kin, method):
     assert C.ROOT_BODY == "pelvis"
 
 
-OLD_LOOP = {"foot_notch_hz": 0.0, **{f"foot_d_{s}_{a}": 150.0 for s in "rl" for a in ("roll", "pitch")}}
-"""Eq. (14) as it was when foot_p_double was chosen (D = 150, no notch)."""
+OLD_LOOP = {
+    "foot_notch_hz": 0.0,
+    "tilt_window_s": 0.0,
+    **{f"foot_d_{s}_{a}": 150.0 for s in "rl" for a in ("roll", "pitch")},
+}
+"""The stabilizer as it was when foot_p_double was chosen: eq. (14) with D =
+150 and no notch, the attitude filter without its walking-time window."""
 
 
 def _double_support_error(kin, foot_p_double: float, seed: int = 0) -> tuple[float, float]:
@@ -170,9 +175,12 @@ def test_proportional_foot_torque_term_realises_the_double_support_zmp_better(ki
     (where it is off) is no worse than 2 mm. Seed 0 (a tuning seed), the first
     3.2 s of the walk. On eq. (14) as it was when the term was chosen (D =
     150, no notch), measured: 43.2 -> 33.7 mm double, 23.2 -> 24.8 mm single.
-    With today's defaults (D = 120 and the 5.5 Hz notch) eq. (14) alone does
-    better and the term cuts less: 41.7 -> 35.4 mm double, 24.4 -> 26.0
-    single (docs/equations.md)."""
+    With D = 120 and the 5.5 Hz notch eq. (14) alone does better and the term
+    cuts less: 41.7 -> 35.4 mm double, 24.4 -> 26.0 single (docs/equations.md);
+    with the attitude filter's walking-time window as well (today's defaults)
+    less still: 38.3 -> 33.7 double, 24.0 -> 26.8 single. Part of the double
+    support's error the term took out was the drifting tilt estimate's (on
+    the loop it was chosen on, plus the window: 37.2 -> 33.7 double)."""
     default = Config().controller.gains.foot_p_double
     assert default > 0.0
     off = _double_support_error(kin, 0.0)

@@ -1,0 +1,179 @@
+"""A walking-time "up" from the accelerometer: its mean over a window, less
+the body's change of velocity over it (liptrack's addition to Section II-C).
+
+While the robot walks, the accelerometer reads gravity plus the pelvis' own
+acceleration. Tick by tick that acceleration is the larger part (the LIPM's
+lateral sway alone is omega^2 (y - p), about 0.5 m/s^2, 50 mrad of "up"), so
+the attitude filter trusts each reading little (``accel_dir_noise``, 0.3 rad)
+and, while walking, follows its gyro with a time constant of about 20 s: a
+gyro bias error of 1 mrad/s, which the 2 s of standing before a walk leave,
+drifts the tilt by several mrad over a walk (docs/equations.md, "The pelvis
+tilt while walking").
+
+Over a window of time, though, the mean of the specific force in the world
+is exactly gravity plus the change of velocity over the window divided by its
+length. The pelvis' velocity at both ends comes from the encoders: a loaded
+foot stands still on the ground, so the pelvis moves as the leg's kinematics
+say. So the window's mean, less that change, is "up" to within the
+kinematics' error, whatever the gait does inside the window; its direction in
+the estimated world is the tilt error the window saw, and, since that error
+grew with the bias error through the window, the bias as well
+(:func:`controller.estimation.attitude_kf.attitude_update_mean`).
+
+Discretely: with the velocities taken as the mean over a ramp of ``ramp_s``
+at each end, the accelerometer's samples enter with trapezoid weights (rising
+over the first ramp, falling over the last), and the identity holds sample by
+sample. A window is dropped when no foot carries load (the pelvis velocity is
+then unknown), at an impact, and when the body comes to rest (the filter's
+per-tick update then trusts the accelerometer anyway).
+
+Frames: the world is the attitude estimate's (z up); foot positions are the
+sole points in the pelvis frame (m); rates in rad/s; times in s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+G = 9.81
+
+
+@dataclass(frozen=True)
+class TiltWindowParams:
+    window_s: float = 1.2
+    """Window length, s (0: off)."""
+    ramp_s: float = 0.05
+    """Length of each end's velocity mean, s."""
+    noise: float = 0.005
+    """Std of the window's "up", rad: the kinematics' velocity error at its
+    ends over its length, and what the trapezoid leaves of the gait."""
+    load_share: float = 0.2
+    """A foot whose vertical force exceeds this share of the weight stands
+    still on the ground and gives the pelvis' velocity."""
+
+
+@dataclass
+class TiltWindowState:
+    """One window's running sums (:func:`tilt_window_step`)."""
+
+    t: float = 0.0
+    """Time into the window, s."""
+    sum_f: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Trapezoid-weighted sum of the specific force in the world, m/s."""
+    sum_w: float = 0.0
+    """Sum of the weights times the ticks' durations, s."""
+    disp0: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Pelvis displacement over the first ramp (world, m) and its time (s)."""
+    t0: float = 0.0
+    disp1: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """...and over the last ramp."""
+    t1: float = 0.0
+    rot_mid: np.ndarray | None = None
+    """The attitude estimate at the window's middle (pelvis to world)."""
+    prev: tuple[np.ndarray, np.ndarray] | None = None
+    """Both sole points in the pelvis frame at the last tick, m."""
+
+    def restart(self) -> None:
+        """Empty the sums (a new window starts at the next tick)."""
+        self.t = self.sum_w = self.t0 = self.t1 = 0.0
+        self.sum_f = [0.0, 0.0, 0.0]
+        self.disp0 = [0.0, 0.0, 0.0]
+        self.disp1 = [0.0, 0.0, 0.0]
+        self.rot_mid = None
+
+
+@dataclass(frozen=True)
+class TiltMeasurement:
+    """A finished window: the measured "up" and what the update needs."""
+
+    up_in_world: np.ndarray
+    """Unit vector of the window's mean specific force less its velocity
+    change, in the estimated world (e_z if the estimate had no tilt error)."""
+    rot_mid: np.ndarray
+    """The attitude estimate at the window's middle (pelvis to world)."""
+    length_s: float
+    """The window's length, s."""
+
+
+def tilt_window_step(
+    st: TiltWindowState,
+    rot_pelvis_to_world: np.ndarray,
+    accel_in_pelvis: np.ndarray,
+    rate_in_pelvis: np.ndarray,
+    sole_r_in_pelvis: np.ndarray,
+    sole_l_in_pelvis: np.ndarray,
+    fz_r: float,
+    fz_l: float,
+    weight_n: float,
+    dt: float,
+    moving: bool,
+    params: TiltWindowParams,
+) -> TiltMeasurement | None:
+    """Advance the window by one tick of ``dt`` s; return the measurement
+    when it completes.
+
+    ``rate_in_pelvis``: the pelvis' angular rate (gyro less its bias), rad/s;
+    ``fz_*``: the feet's vertical forces, N; ``moving``: the body is not known
+    to be at rest.
+    """
+    prev = st.prev
+    st.prev = (sole_r_in_pelvis, sole_l_in_pelvis)
+    T, ramp = params.window_s, params.ramp_s
+    if T <= 0.0 or not moving or prev is None:
+        st.restart()
+        return None
+    a0, a1, a2 = accel_in_pelvis.tolist()
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    right = fz_r >= fz_l
+    if max(fz_r, fz_l) < params.load_share * weight_n or not 0.2 * G < na < 3.0 * G:
+        st.restart()  # no foot to stand on, or an impact: the velocity is unknown
+        return None
+    p, pp = (sole_r_in_pelvis, prev[0]) if right else (sole_l_in_pelvis, prev[1])
+    # the sole stands still: the pelvis moved by -(R_k p_k - R_k-1 p_k-1), with
+    # R_k-1 = R_k exp(-[w dt]x) (the gyro's turn over the tick)
+    wx, wy, wz = (rate_in_pelvis * dt).tolist()
+    q0, q1, q2 = pp.tolist()
+    e0 = p[0] - q0 + (wy * q2 - wz * q1)
+    e1 = p[1] - q1 + (wz * q0 - wx * q2)
+    e2 = p[2] - q2 + (wx * q1 - wy * q0)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot_pelvis_to_world.tolist()
+    d = (
+        -(r00 * e0 + r01 * e1 + r02 * e2),
+        -(r10 * e0 + r11 * e1 + r12 * e2),
+        -(r20 * e0 + r21 * e1 + r22 * e2),
+    )
+    st.t += dt
+    t = st.t
+    if t <= ramp + 1e-9:
+        for i in range(3):
+            st.disp0[i] += d[i]
+        st.t0 += dt
+    if t > T - ramp + 1e-9:
+        for i in range(3):
+            st.disp1[i] += d[i]
+        st.t1 += dt
+    w = min(1.0, t / ramp, max(0.0, (T - t) / ramp)) * dt
+    f = (
+        r00 * a0 + r01 * a1 + r02 * a2,
+        r10 * a0 + r11 * a1 + r12 * a2,
+        r20 * a0 + r21 * a1 + r22 * a2,
+    )
+    for i in range(3):
+        st.sum_f[i] += w * f[i]
+    st.sum_w += w
+    if st.rot_mid is None and t >= 0.5 * T:
+        st.rot_mid = rot_pelvis_to_world.copy()
+    if t < T - 1e-9:
+        return None
+    # sum of w a dt = v1 - v0 (a = f - g e_z): the mean of f less that change is g e_z
+    dv = [st.disp1[i] / st.t1 - st.disp0[i] / st.t0 for i in range(3)]
+    m = np.array([(st.sum_f[i] - dv[i]) / st.sum_w for i in range(3)])
+    rot_mid = st.rot_mid if st.rot_mid is not None else rot_pelvis_to_world.copy()
+    st.restart()
+    n = float(np.linalg.norm(m))
+    if not 0.8 * G < n < 1.2 * G:
+        return None
+    return TiltMeasurement(m / n, rot_mid, t)
