@@ -367,10 +367,12 @@ class Stabilizer:
             meas = tilt_window_step(
                 st.tilt, R_b, np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float) - st.attitude.bias,
                 R_b.T.dot(fm.p_r), R_b.T.dot(fm.p_l), float(f_r[2]), float(f_l[2]), kin.mass * 9.81,
-                self.h, not still, tp,
+                self.h, not still, tp, self.h_ticks,
             )  # fmt: skip
             if meas is not None:
-                st.attitude = attitude_update_mean(st.attitude, meas.up_in_world, meas.rot_mid, meas.length_s, tp.noise)
+                st.attitude = attitude_update_mean(
+                    st.attitude, meas.up_in_world, meas.rot_mid, meas.length_s, meas.noise, tp.gate
+                )
         t1 = time.perf_counter()
 
         support = ref.support

@@ -220,7 +220,12 @@ def attitude_update(
 
 
 def attitude_update_mean(
-    state: AttitudeState, up_in_world: np.ndarray, rot_mid: np.ndarray, length_s: float, sigma: float
+    state: AttitudeState,
+    up_in_world: np.ndarray,
+    rot_mid: np.ndarray,
+    length_s: float,
+    sigma: float,
+    gate: float = math.inf,
 ) -> AttitudeState:
     """Correct with a window's mean "up" (controller/estimation/tilt_window.py):
     ``up_in_world``, the measured up in the estimated world, ``rot_mid`` the
@@ -231,6 +236,8 @@ def attitude_update_mean(
     by -dt R db through the window, so the window saw its mean,
     e_end + (T/2) R_mid db, and measured up = e_z + e_z x that: the horizontal
     components are (-e_y, e_x). Both the tilt and the bias are corrected.
+    A measurement whose innovation lies more than ``gate`` stds away
+    (Mahalanobis distance) is dropped: the state is returned unchanged.
     """
     u = np.asarray(up_in_world, dtype=float)
     y = np.array([u[0], u[1]])
@@ -244,7 +251,10 @@ def attitude_update_mean(
     S = H.dot(PHt)
     S[0, 0] += sigma * sigma
     S[1, 1] += sigma * sigma
-    K = PHt.dot(np.linalg.inv(S))
+    S_inv = np.linalg.inv(S)
+    if float(y.dot(S_inv).dot(y)) > gate * gate:
+        return state
+    K = PHt.dot(S_inv)
     dx = K.dot(y)
     R_new = _turned_orthonormal(state.rot.tolist(), dx[:3].tolist())
     Pn = P - K.dot(PHt.T)

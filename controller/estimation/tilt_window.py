@@ -49,7 +49,18 @@ class TiltWindowParams:
     """Length of each end's velocity mean, s."""
     noise: float = 0.005
     """Std of the window's "up", rad: the kinematics' velocity error at its
-    ends over its length, and what the trapezoid leaves of the gait."""
+    ends over its length, and what the trapezoid leaves of the gait
+    (measured in the closed loop, tuning seeds 200-205, flat: 3.2 mrad rms
+    against the truth)."""
+    missed_noise: float = 0.0011
+    """Its added std per missed sensor tick in the window, rad per sqrt(tick):
+    a cycle that spans a missed tick takes its one accelerometer reading for
+    both, and the body's vibration and impacts do not wait (with one tick in
+    ten missed, 24 a window, the error rose to 6.2 mrad rms, same seeds)."""
+    gate: float = 3.7
+    """A window whose "up" lies more than this many of its stds (the
+    innovation's, chi^2 with 2 degrees of freedom: 3.7 keeps 99.9 %) from the
+    estimate is dropped: a foot that slid or rocked, a stumble."""
     load_share: float = 0.2
     """A foot whose vertical force exceeds this share of the weight stands
     still on the ground and gives the pelvis' velocity."""
@@ -75,10 +86,13 @@ class TiltWindowState:
     """The attitude estimate at the window's middle (pelvis to world)."""
     prev: tuple[np.ndarray, np.ndarray] | None = None
     """Both sole points in the pelvis frame at the last tick, m."""
+    missed: int = 0
+    """Sensor ticks missed within the window."""
 
     def restart(self) -> None:
         """Empty the sums (a new window starts at the next tick)."""
         self.t = self.sum_w = self.t0 = self.t1 = 0.0
+        self.missed = 0
         self.sum_f = [0.0, 0.0, 0.0]
         self.disp0 = [0.0, 0.0, 0.0]
         self.disp1 = [0.0, 0.0, 0.0]
@@ -96,6 +110,9 @@ class TiltMeasurement:
     """The attitude estimate at the window's middle (pelvis to world)."""
     length_s: float
     """The window's length, s."""
+    noise: float
+    """Std of ``up_in_world``'s direction, rad (:attr:`TiltWindowParams.noise`,
+    more for the ticks the window missed)."""
 
 
 def tilt_window_step(
@@ -111,13 +128,15 @@ def tilt_window_step(
     dt: float,
     moving: bool,
     params: TiltWindowParams,
+    ticks: int = 1,
 ) -> TiltMeasurement | None:
     """Advance the window by one tick of ``dt`` s; return the measurement
     when it completes.
 
     ``rate_in_pelvis``: the pelvis' angular rate (gyro less its bias), rad/s;
     ``fz_*``: the feet's vertical forces, N; ``moving``: the body is not known
-    to be at rest.
+    to be at rest; ``ticks``: the sensor ticks this cycle spans (more than
+    1 when some were missed).
     """
     prev = st.prev
     st.prev = (sole_r_in_pelvis, sole_l_in_pelvis)
@@ -146,6 +165,7 @@ def tilt_window_step(
         -(r20 * e0 + r21 * e1 + r22 * e2),
     )
     st.t += dt
+    st.missed += ticks - 1
     t = st.t
     if t <= ramp + 1e-9:
         for i in range(3):
@@ -172,8 +192,9 @@ def tilt_window_step(
     dv = [st.disp1[i] / st.t1 - st.disp0[i] / st.t0 for i in range(3)]
     m = np.array([(st.sum_f[i] - dv[i]) / st.sum_w for i in range(3)])
     rot_mid = st.rot_mid if st.rot_mid is not None else rot_pelvis_to_world.copy()
+    sigma = math.sqrt(params.noise**2 + st.missed * params.missed_noise**2)
     st.restart()
     n = float(np.linalg.norm(m))
     if not 0.8 * G < n < 1.2 * G:
         return None
-    return TiltMeasurement(m / n, rot_mid, t)
+    return TiltMeasurement(m / n, rot_mid, t, sigma)

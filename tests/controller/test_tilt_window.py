@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from controller.estimation.attitude_kf import (
     AttitudeParams,
@@ -117,7 +118,7 @@ def walk_filter(window: bool, seconds: float = 30.0) -> tuple[float, np.ndarray]
         att = attitude_update(att, accel, p)
         meas = tilt_window_step(st, att.rot, accel, gyro, sole, sole, WEIGHT, 0.0, WEIGHT, DT, True, tw)
         if meas is not None:
-            att = attitude_update_mean(att, meas.up_in_world, meas.rot_mid, meas.length_s, tw.noise)
+            att = attitude_update_mean(att, meas.up_in_world, meas.rot_mid, meas.length_s, meas.noise)
     up_est, up_true = att.rot[2], R[2]
     tilt = math.acos(min(1.0, float(np.dot(up_est, up_true))))
     return tilt, att.bias - bias
@@ -152,3 +153,28 @@ def test_window_spans_missed_ticks():
     assert cycles < 241
     expected = E.dot([0.0, 0.0, 1.0])
     assert np.abs(out.up_in_world[:2] - expected[:2]).max() < 2e-5, (out.up_in_world, expected)
+
+
+def test_missed_ticks_widen_the_window_and_an_outlier_is_dropped():
+    """A window that missed ticks says so in its std (sqrt(noise^2 + n
+    missed_noise^2)); a window "up" far beyond its std (a foot that slid, a
+    stumble) leaves the estimate as it was, one within it corrects it."""
+    params = TiltWindowParams(window_s=0.2)
+    st = TiltWindowState()
+    out, k = None, 0
+    while out is None:
+        accel, gyro, sole, R = readings(1.0 + k * DT)
+        out = tilt_window_step(st, R, accel, gyro, sole, sole, WEIGHT, 0.0, WEIGHT, DT, True, params, ticks=2)
+        k += 1
+    missed = k - 1  # every cycle but the first (which only reads the sole) spans one missed tick
+    assert out.noise == pytest.approx(math.sqrt(params.noise**2 + missed * params.missed_noise**2))
+    cov = np.diag([1e-6, 1e-6, 1e-8, 1e-6, 1e-6, 1e-6])
+    att = AttitudeState(np.eye(3), np.zeros(3), cov)
+    sigma = 0.005
+    s_tilt = math.sqrt(1e-6 + sigma**2)  # the innovation's std along x (the bias term adds a little)
+    far = np.array([3.0 * params.gate * s_tilt, 0.0, 1.0])
+    near = np.array([0.5 * s_tilt, 0.0, 1.0])
+    kept = attitude_update_mean(att, far / np.linalg.norm(far), np.eye(3), 0.2, sigma, params.gate)
+    assert kept is att
+    moved = attitude_update_mean(att, near / np.linalg.norm(near), np.eye(3), 0.2, sigma, params.gate)
+    assert moved is not att and abs(moved.rot[0, 2]) > 0.0
