@@ -25,7 +25,10 @@ at each end, the accelerometer's samples enter with trapezoid weights (rising
 over the first ramp, falling over the last), and the identity holds sample by
 sample. A window is dropped when no foot carries load (the pelvis velocity is
 then unknown), at an impact, and when the body comes to rest (the filter's
-per-tick update then trusts the accelerometer anyway).
+per-tick update then trusts the accelerometer anyway). A cycle that spans
+missed sensor ticks has one accelerometer reading for all of them, so each
+missed tick widens the window's std (``missed_noise``), and the update drops
+a window far from the estimate (``gate``).
 
 Frames: the world is the attitude estimate's (z up); foot positions are the
 sole points in the pelvis frame (m); rates in rad/s; times in s.
