@@ -142,7 +142,10 @@ def test_hull_contains_points_and_closest_point(pts, q):
     # its size is the distance to the boundary, edge by edge (brute force)
     A, B = H, np.roll(H, -1, axis=0)
     E = B - A
-    t = np.clip(np.einsum("ij,ij->i", np.asarray(q) - A, E) / np.einsum("ij,ij->i", E, E), 0.0, 1.0)
+    EE = np.einsum("ij,ij->i", E, E)
+    # an edge whose squared length underflows (vertices 1e-255 apart) is its vertex: t = 0
+    t = np.divide(np.einsum("ij,ij->i", np.asarray(q) - A, E), EE, out=np.zeros_like(EE), where=EE > 0.0)
+    t = np.clip(t, 0.0, 1.0)
     assert abs(sd) == pytest.approx(np.min(np.linalg.norm(A + t[:, None] * E - q, axis=1)), abs=1e-12)
 
 
