@@ -365,9 +365,8 @@ class Stabilizer:
         if tp.window_s > 0.0:
             # the walking-time "up" (tilt_window.py): corrects the attitude of the next tick
             meas = tilt_window_step(
-                st.tilt, R_b, np.asarray(accel, dtype=float), np.asarray(gyro, dtype=float) - st.attitude.bias,
-                R_b.T.dot(fm.p_r), R_b.T.dot(fm.p_l), float(f_r[2]), float(f_l[2]), kin.mass * 9.81,
-                self.h, not still, tp, self.h_ticks,
+                st.tilt, R_b, accel, gyro, st.attitude.bias, fm.p_r, fm.p_l, float(f_r[2]), float(f_l[2]),
+                kin.mass * 9.81, self.h, not still, tp, self.h_ticks,
             )  # fmt: skip
             if meas is not None:
                 st.attitude = attitude_update_mean(

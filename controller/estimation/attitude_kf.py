@@ -165,9 +165,15 @@ def _transition(dt: float, params: AttitudeParams) -> tuple[np.ndarray, np.ndarr
     return got
 
 
-def _floats3(v: np.ndarray | list[float] | tuple[float, ...]) -> list[float]:
+def floats3(v: np.ndarray | list[float] | tuple[float, ...]) -> list[float]:
     """A 3-vector as three Python floats (an array's ``tolist`` is the cheap way)."""
     return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
+def accel_informative(norm_m_s2: float) -> bool:
+    """Whether an accelerometer reading of this norm (m/s^2) says anything of
+    "up": not in free fall, not in a hard impact."""
+    return 0.2 * G <= norm_m_s2 <= 3.0 * G
 
 
 def attitude_update(
@@ -183,13 +189,13 @@ def attitude_update(
     ``at_rest``: the body is known to be still (trust the accelerometer).
     H = [[h]x, 0] with h = R^T up, the predicted direction of the reading.
     """
-    a0, a1, a2 = _floats3(accel)
+    a0, a1, a2 = floats3(accel)
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    if na < 0.2 * G or na > 3.0 * G:
+    if not accel_informative(na):
         return state  # free fall or a hard impact: no information on "up"
     ux, uy, uz = 0.0, 0.0, G
     if lin_acc_world is not None:
-        lx, ly, lz = _floats3(lin_acc_world)
+        lx, ly, lz = floats3(lin_acc_world)
         ux += lx
         uy += ly
         uz += lz

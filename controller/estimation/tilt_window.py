@@ -31,7 +31,8 @@ missed tick widens the window's std (``missed_noise``), and the update drops
 a window far from the estimate (``gate``).
 
 Frames: the world is the attitude estimate's (z up); foot positions are the
-sole points in the pelvis frame (m); rates in rad/s; times in s.
+sole points relative to the pelvis in world axes, as the kinematics under the
+estimate gives them (m); rates in rad/s; times in s.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-G = 9.81
+from controller.estimation.attitude_kf import G, accel_informative, floats3
 
 
 @dataclass(frozen=True)
@@ -87,8 +88,8 @@ class TiltWindowState:
     t1: float = 0.0
     rot_mid: np.ndarray | None = None
     """The attitude estimate at the window's middle (pelvis to world)."""
-    prev: tuple[np.ndarray, np.ndarray] | None = None
-    """Both sole points in the pelvis frame at the last tick, m."""
+    prev: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    """Both sole points (right, left) in the pelvis frame at the last tick, m."""
     missed: int = 0
     """Sensor ticks missed within the window."""
 
@@ -122,9 +123,10 @@ def tilt_window_step(
     st: TiltWindowState,
     rot_pelvis_to_world: np.ndarray,
     accel_in_pelvis: np.ndarray,
-    rate_in_pelvis: np.ndarray,
-    sole_r_in_pelvis: np.ndarray,
-    sole_l_in_pelvis: np.ndarray,
+    gyro_in_pelvis: np.ndarray,
+    gyro_bias: np.ndarray,
+    sole_r_from_pelvis: np.ndarray,
+    sole_l_from_pelvis: np.ndarray,
     fz_r: float,
     fz_l: float,
     weight_n: float,
@@ -136,32 +138,42 @@ def tilt_window_step(
     """Advance the window by one tick of ``dt`` s; return the measurement
     when it completes.
 
-    ``rate_in_pelvis``: the pelvis' angular rate (gyro less its bias), rad/s;
-    ``fz_*``: the feet's vertical forces, N; ``moving``: the body is not known
-    to be at rest; ``ticks``: the sensor ticks this cycle spans (more than
-    1 when some were missed).
+    ``gyro_in_pelvis`` less ``gyro_bias`` is the pelvis' angular rate, rad/s;
+    ``sole_*_from_pelvis``: the sole points relative to the pelvis, world axes
+    (the kinematics' frames under ``rot_pelvis_to_world``), m; ``fz_*``: the
+    feet's vertical forces, N; ``moving``: the body is not known to be at
+    rest; ``ticks``: the sensor ticks this cycle spans (more than 1 when some
+    were missed).
     """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot_pelvis_to_world.tolist()
+    # the soles in the pelvis frame (R^T p): free of the estimate's corrections between ticks
+    x0, x1, x2 = sole_r_from_pelvis.tolist()
+    y0, y1, y2 = sole_l_from_pelvis.tolist()
+    soles = (
+        (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2),
+        (r00 * y0 + r10 * y1 + r20 * y2, r01 * y0 + r11 * y1 + r21 * y2, r02 * y0 + r12 * y1 + r22 * y2),
+    )
     prev = st.prev
-    st.prev = (sole_r_in_pelvis, sole_l_in_pelvis)
+    st.prev = soles
     T, ramp = params.window_s, params.ramp_s
     if T <= 0.0 or not moving or prev is None:
         st.restart()
         return None
-    a0, a1, a2 = accel_in_pelvis.tolist()
-    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    right = fz_r >= fz_l
-    if max(fz_r, fz_l) < params.load_share * weight_n or not 0.2 * G < na < 3.0 * G:
+    a0, a1, a2 = floats3(accel_in_pelvis)
+    informative = accel_informative(math.sqrt(a0 * a0 + a1 * a1 + a2 * a2))
+    if max(fz_r, fz_l) < params.load_share * weight_n or not informative:
         st.restart()  # no foot to stand on, or an impact: the velocity is unknown
         return None
-    p, pp = (sole_r_in_pelvis, prev[0]) if right else (sole_l_in_pelvis, prev[1])
+    i = 0 if fz_r >= fz_l else 1
+    p, (q0, q1, q2) = soles[i], prev[i]
     # the sole stands still: the pelvis moved by -(R_k p_k - R_k-1 p_k-1), with
     # R_k-1 = R_k exp(-[w dt]x) (the gyro's turn over the tick)
-    wx, wy, wz = (rate_in_pelvis * dt).tolist()
-    q0, q1, q2 = pp.tolist()
+    g0, g1, g2 = floats3(gyro_in_pelvis)
+    b0, b1, b2 = floats3(gyro_bias)
+    wx, wy, wz = (g0 - b0) * dt, (g1 - b1) * dt, (g2 - b2) * dt
     e0 = p[0] - q0 + (wy * q2 - wz * q1)
     e1 = p[1] - q1 + (wz * q0 - wx * q2)
     e2 = p[2] - q2 + (wx * q1 - wy * q0)
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot_pelvis_to_world.tolist()
     d = (
         -(r00 * e0 + r01 * e1 + r02 * e2),
         -(r10 * e0 + r11 * e1 + r12 * e2),

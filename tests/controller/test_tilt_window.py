@@ -55,6 +55,17 @@ def readings(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return accel, gyro, sole, R
 
 
+NO_BIAS = np.zeros(3)
+"""The window is given the gyro less this bias: the synthetic gyro's rate is its own."""
+
+
+def from_pelvis(rot_est: np.ndarray, sole_in_pelvis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sole relative to the pelvis in the estimated world's axes (as the
+    kinematics gives it under the estimate), for both feet."""
+    p = rot_est.dot(sole_in_pelvis)
+    return p, p
+
+
 def run_window(err_world: np.ndarray, params: TiltWindowParams, fz: float = WEIGHT, t_start: float = 1.0):
     """Feed one window of ticks, the estimate off by ``err_world`` (a world-frame
     rotation vector: R_est = exp(-[err]x) R_true); return what it measured."""
@@ -65,7 +76,9 @@ def run_window(err_world: np.ndarray, params: TiltWindowParams, fz: float = WEIG
     while out is None and k < 2000:
         t = t_start + k * DT
         accel, gyro, sole, R = readings(t)
-        out = tilt_window_step(st, E.dot(R), accel, gyro, sole, sole, fz, 0.0, WEIGHT, DT, True, params)
+        out = tilt_window_step(
+            st, E.dot(R), accel, gyro, NO_BIAS, *from_pelvis(E.dot(R), sole), fz, 0.0, WEIGHT, DT, True, params
+        )
         k += 1
     return out, k
 
@@ -93,7 +106,10 @@ def test_window_is_dropped_without_a_loaded_foot_or_at_rest():
     st = TiltWindowState()
     for k in range(100):
         accel, gyro, sole, R = readings(1.0 + k * DT)
-        assert tilt_window_step(st, R, accel, gyro, sole, sole, WEIGHT, 0.0, WEIGHT, DT, False, params) is None
+        assert (
+            tilt_window_step(st, R, accel, gyro, NO_BIAS, *from_pelvis(R, sole), WEIGHT, 0.0, WEIGHT, DT, False, params)
+            is None
+        )
     assert st.t == 0.0
     off = TiltWindowParams(window_s=0.0)
     meas, _ = run_window(np.zeros(3), off)
@@ -116,7 +132,9 @@ def walk_filter(window: bool, seconds: float = 30.0) -> tuple[float, np.ndarray]
         accel, gyro, sole, R = readings(t)
         att = attitude_predict(att, gyro + bias, DT, p)
         att = attitude_update(att, accel, p)
-        meas = tilt_window_step(st, att.rot, accel, gyro, sole, sole, WEIGHT, 0.0, WEIGHT, DT, True, tw)
+        meas = tilt_window_step(
+            st, att.rot, accel, gyro, NO_BIAS, *from_pelvis(att.rot, sole), WEIGHT, 0.0, WEIGHT, DT, True, tw
+        )
         if meas is not None:
             att = attitude_update_mean(att, meas.up_in_world, meas.rot_mid, meas.length_s, meas.noise)
     up_est, up_true = att.rot[2], R[2]
@@ -148,7 +166,9 @@ def test_window_spans_missed_ticks():
         accel, _, sole, R = readings(t)
         dt = max(t - last, DT)
         gyro = log_so3(pelvis_rot(last).T.dot(R)) / dt
-        out = tilt_window_step(st, E.dot(R), accel, gyro, sole, sole, WEIGHT, 0.0, WEIGHT, dt, True, params)
+        out = tilt_window_step(
+            st, E.dot(R), accel, gyro, NO_BIAS, *from_pelvis(E.dot(R), sole), WEIGHT, 0.0, WEIGHT, dt, True, params
+        )
         last, t, cycles = t, t_next, cycles + 1
     assert cycles < 241
     expected = E.dot([0.0, 0.0, 1.0])
@@ -164,7 +184,9 @@ def test_missed_ticks_widen_the_window_and_an_outlier_is_dropped():
     out, k = None, 0
     while out is None:
         accel, gyro, sole, R = readings(1.0 + k * DT)
-        out = tilt_window_step(st, R, accel, gyro, sole, sole, WEIGHT, 0.0, WEIGHT, DT, True, params, ticks=2)
+        out = tilt_window_step(
+            st, R, accel, gyro, NO_BIAS, *from_pelvis(R, sole), WEIGHT, 0.0, WEIGHT, DT, True, params, ticks=2
+        )
         k += 1
     missed = k - 1  # every cycle but the first (which only reads the sole) spans one missed tick
     assert out.noise == pytest.approx(math.sqrt(params.noise**2 + missed * params.missed_noise**2))
