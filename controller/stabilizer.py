@@ -203,7 +203,14 @@ class Stabilizer:
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
         self.tilt_params = replace(self.tilt_params, window_s=gains.tilt_window_s)
-        self.com_est = ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
+        self.com_est = ComEstimator(
+            ComEstimatorParams(
+                z_c=gains.z_c,
+                dt=self.dt,
+                dist_std=gains.com_dist_std,
+                imu_std=gains.com_imu_std,
+            )
+        )
         self._notch: tuple[tuple[float, float, float], NotchCoeffs] | None = None
 
     def _notched(self, t_r: np.ndarray, t_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -391,7 +398,16 @@ class Stabilizer:
         com_g = G_m.to_local(fm.com)
         if st.com is None:
             st.com = ComEstimator.init(com_g)
-        st.com = self.com_est.step(st.com, com_g[:2], zmp, self.h_ticks)
+        acc_g = None
+        if self.com_est.use_imu:
+            # the pelvis' acceleration in the ground frame: its specific force
+            # turned into the world, less gravity (com_estimator.py)
+            a_w = R_b.dot(accel)
+            acc_g = (
+                float(Rg[0, 0] * a_w[0] + Rg[0, 1] * a_w[1] + Rg[0, 2] * a_w[2]),
+                float(Rg[1, 0] * a_w[0] + Rg[1, 1] * a_w[1] + Rg[1, 2] * a_w[2]),
+            )
+        st.com = self.com_est.step(st.com, com_g[:2], zmp, self.h_ticks, acc_g)
         st.last_zmp = zmp if zmp is not None else st.com[0].copy()
         c, cd = st.com[0], st.com[1]
         p_meas = st.last_zmp

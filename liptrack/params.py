@@ -84,6 +84,16 @@ class Gains:
     accelerometer, s; 0: off (liptrack's addition,
     controller/estimation/tilt_window.py): the window's mean specific force,
     less the pelvis' change of velocity over it from the encoders, is "up"."""
+    com_dist_std: float = 0.0
+    """Random-walk rate of the CoM estimator's third state, the acceleration
+    the pendulum does not explain (a push), m/s^2 per sqrt(s); 0: off, the
+    two-state filter (liptrack's addition, controller/estimation/com_estimator.py).
+    Off by default: 20 with ``com_imu_std`` 2 (chosen on push seeds 200-201)
+    takes more of the double support's pushes to the side and less of those
+    late in single support backward, the same in all (docs/equations.md)."""
+    com_imu_std: float = 0.0
+    """Noise the CoM estimator gives the pelvis accelerometer, read as the
+    CoM's acceleration, m/s^2; 0: not used. Only with ``com_dist_std > 0``."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -209,6 +219,12 @@ SPECS: dict[str, Spec] = {
     "foot_notch_q": Spec("float", 0.1, 20.0, "", "quality factor of that notch (centre over -3 dB width)"),
     "tilt_window_s": Spec(
         "float", 0.0, 10.0, "s", "attitude filter's walking-time window on the accelerometer (0: off)"
+    ),
+    "com_dist_std": Spec(
+        "float", 0.0, 1000.0, "m/s^2/sqrt(s)", "CoM estimator: random walk of the unexplained acceleration (0: off)"
+    ),
+    "com_imu_std": Spec(
+        "float", 0.0, 100.0, "m/s^2", "CoM estimator: accelerometer noise (0: not used; needs com_dist_std > 0)"
     ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),

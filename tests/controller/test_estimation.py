@@ -180,6 +180,90 @@ def test_com_estimator_spans_missed_ticks():
     assert np.abs(s_one[1] - v).max() > 0.2 * np.abs(v).max()
 
 
+def _pushed_pendulum(est: ComEstimator, seed: int, push_acc: float, t_push: tuple[float, float], n: int):
+    """A pendulum on a fixed ZMP with an external acceleration ``push_acc``
+    (m/s^2, along x) during ``t_push`` (s); noisy kinematic CoM (2 mm), ZMP
+    (3 mm) and accelerometer (0.3 m/s^2). Returns per tick (true velocity,
+    estimated velocity, estimated d), x axis."""
+    p = est.params
+    w2 = p.g / p.z_c
+    rng = np.random.default_rng(seed)
+    zmp = np.array([0.0, 0.0])
+    c, v = np.array([0.0, 0.0]), np.array([0.0, 0.0])
+    s = ComEstimator.init(c)
+    out = []
+    for k in range(n):
+        ext = np.array([push_acc if t_push[0] <= k * DT < t_push[1] else 0.0, 0.0])
+        a = w2 * (c - zmp) + ext
+        c, v = c + v * DT + 0.5 * a * DT**2, v + a * DT
+        acc = tuple(w2 * (c - zmp) + ext + rng.normal(0, 0.3, 2))
+        s = est.step(s, c + rng.normal(0, 0.002, 2), zmp + rng.normal(0, 0.003, 2), acc_meas=acc)
+        out.append((v[0], s[1, 0], s[2, 0]))
+    return np.array(out)
+
+
+def test_com_estimator_sees_a_push_sooner_with_the_accelerometer():
+    """A 0.1 s push of 2.5 m/s^2 (100 N on 40 kg): at its end the two-state
+    filter's velocity lags the truth by about half the push's 0.25 m/s (more
+    than 0.1 m/s);
+    the accelerometer's reading of the unexplained acceleration brings that
+    under a fifth of the two-state filter's lag, and the d state alone
+    (kinematics only) does not come close to it."""
+    two = ComEstimator(ComEstimatorParams())
+    kin = ComEstimator(ComEstimatorParams(dist_std=20.0))
+    imu = ComEstimator(ComEstimatorParams(dist_std=20.0, imu_std=1.0))
+    k_end = int(round(0.3 / DT)) - 1  # the push: 0.2-0.3 s
+    lag = {}
+    for name, est in (("two", two), ("kin", kin), ("imu", imu)):
+        errs = [
+            abs(r[k_end, 0] - r[k_end, 1])
+            for r in (_pushed_pendulum(est, seed, 2.5, (0.2, 0.3), 80) for seed in range(5))
+        ]
+        lag[name] = float(np.mean(errs))
+    assert lag["two"] > 0.1
+    assert lag["imu"] < 0.2 * lag["two"]
+    assert lag["kin"] > 2.0 * lag["imu"]
+
+
+def test_com_estimator_learns_a_steady_external_acceleration():
+    """A constant 0.5 m/s^2 pull (a hand on the robot): the d state settles on
+    it and the velocity estimate has no steady bias, with or without the
+    accelerometer; the two-state filter, which has no place for it, keeps a
+    velocity bias."""
+    for params in (ComEstimatorParams(dist_std=20.0), ComEstimatorParams(dist_std=20.0, imu_std=1.0)):
+        r = _pushed_pendulum(ComEstimator(params), 1, 0.5, (0.0, 10.0), 200)
+        tail = r[100:]
+        assert abs(float(np.mean(tail[:, 2])) - 0.5) < 0.05
+        assert abs(float(np.mean(tail[:, 1] - tail[:, 0]))) < 0.005
+    r = _pushed_pendulum(ComEstimator(ComEstimatorParams()), 1, 0.5, (0.0, 10.0), 200)
+    assert np.all(r[:, 2] == 0.0)
+    assert abs(float(np.mean(r[100:, 1] - r[100:, 0]))) > 0.01
+
+
+def test_com_estimator_with_d_spans_missed_ticks():
+    """As test_com_estimator_spans_missed_ticks, for the three-state filter
+    with the accelerometer: with ``ticks=3`` it follows the pendulum."""
+    est = ComEstimator(ComEstimatorParams(dist_std=20.0, imu_std=1.0))
+    w2 = est.params.g / est.params.z_c
+    zmp = np.array([0.02, -0.01])
+    c, v = np.array([0.0, 0.0]), np.array([0.1, -0.05])
+    s = ComEstimator.init(c)
+    s[1] = v
+    for _ in range(60):
+        for _ in range(3):
+            a = w2 * (c - zmp)
+            c, v = c + v * DT + 0.5 * a * DT**2, v + a * DT
+        s = est.step(s, c, zmp, ticks=3, acc_meas=tuple(w2 * (c - zmp)))
+    assert np.abs(s[1] - v).max() < 0.02 * np.abs(v).max()
+    assert np.abs(s[2]).max() < 0.05
+
+
+def test_reframe_state_turns_every_row_after_the_position():
+    s = np.array([[0.3, 0.1], [0.2, 0.0], [0.0, 0.5]])
+    out = reframe(s, np.array([0.3, 0.0]), math.pi / 2)
+    assert np.allclose(out[0], [0.1, 0.0]) and np.allclose(out[1], [0.0, -0.2]) and np.allclose(out[2], [0.5, 0.0])
+
+
 def test_reframe_state():
     s = np.array([[0.3, 0.1], [0.2, 0.0]])
     out = reframe(s, np.array([0.3, 0.0]), math.pi / 2)
