@@ -400,8 +400,10 @@ class Stabilizer:
             st.com = ComEstimator.init(com_g)
         acc_g = None
         if self.com_est.use_imu:
-            # the pelvis' acceleration in the ground frame: its specific force
-            # turned into the world, less gravity (com_estimator.py)
+            # the pelvis' horizontal acceleration in the ground frame: its
+            # specific force turned into the world and into the ground frame,
+            # whose z is vertical, so gravity has no part in x and y
+            # (com_estimator.py)
             a_w = R_b.dot(accel)
             acc_g = (
                 float(Rg[0, 0] * a_w[0] + Rg[0, 1] * a_w[1] + Rg[0, 2] * a_w[2]),
