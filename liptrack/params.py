@@ -94,6 +94,12 @@ class Gains:
     com_imu_std: float = 0.0
     """Noise the CoM estimator gives the pelvis accelerometer, read as the
     CoM's acceleration, m/s^2; 0: not used. Only with ``com_dist_std > 0``."""
+    early_support_n: float = 0.0
+    """A swing foot that comes down early (in the second half of its swing)
+    and carries more than this vertical force joins the support polygon until
+    the pattern's double support: p^d* may use it, eq. (9) loads it, and the
+    landing adaptation rests it at that load, N; 0: off (liptrack's addition,
+    docs/equations.md, "The CoM estimate under a push")."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -225,6 +231,9 @@ SPECS: dict[str, Spec] = {
     ),
     "com_imu_std": Spec(
         "float", 0.0, 100.0, "m/s^2", "CoM estimator: accelerometer noise (0: not used; needs com_dist_std > 0)"
+    ),
+    "early_support_n": Spec(
+        "float", 0.0, 2000.0, "N", "an early-landed swing foot carrying this joins the support (0: off)"
     ),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
