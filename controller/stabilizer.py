@@ -417,17 +417,17 @@ class Stabilizer:
         # support polygon (measured feet in contact per the pattern's phase)
         yaw_r = math.atan2(Rr_g[1, 0], Rr_g[0, 0])
         yaw_l = math.atan2(Rl_g[1, 0], Rl_g[0, 0])
-        poly_r = rectangle_pts(pr_g[0], pr_g[1], yaw_r, SOLE_X, SOLE_Y) if support in ("double", "right") else None
-        poly_l = rectangle_pts(pl_g[0], pl_g[1], yaw_l, SOLE_X, SOLE_Y) if support in ("double", "left") else None
+        sup_r, sup_l = support in ("double", "right"), support in ("double", "left")
         # liptrack's option (early_support_n): a swing foot that has come down
         # early, in the second half of its swing, and carries that much joins
         # the support polygon, so p^d* may use it and eq. (9) loads it
         early = None
-        if g.early_support_n > 0.0 and support in ("right", "left") and ref.swing is not None and ref.swing >= 0.5:
-            if support == "right" and float(fl_g[2]) > g.early_support_n:
-                poly_l, early = rectangle_pts(pl_g[0], pl_g[1], yaw_l, SOLE_X, SOLE_Y), "left"
-            elif support == "left" and float(fr_g[2]) > g.early_support_n:
-                poly_r, early = rectangle_pts(pr_g[0], pr_g[1], yaw_r, SOLE_X, SOLE_Y), "right"
+        if g.early_support_n > 0.0 and support != "double" and ref.swing is not None and ref.swing >= 0.5:
+            if float(fl_g[2] if sup_r else fr_g[2]) > g.early_support_n:
+                early = "left" if sup_r else "right"
+                sup_r, sup_l = True, True
+        poly_r = rectangle_pts(pr_g[0], pr_g[1], yaw_r, SOLE_X, SOLE_Y) if sup_r else None
+        poly_l = rectangle_pts(pl_g[0], pl_g[1], yaw_l, SOLE_X, SOLE_Y) if sup_l else None
         if poly_r is not None and poly_l is not None:
             hull = convex_hull_pts(poly_r + poly_l)
         else:
@@ -584,11 +584,8 @@ class Stabilizer:
                 dev = G_d.vec_to_parent(np.array([c[0] - c_ref[0], c[1] - c_ref[1], 0.0]))
                 out.p_b = out.p_b + g.com_follow * dev
             out.rot_c = modified_chest_rotation(fr.rot_c, st.chest)  # eq. (3)
-            lp_land = self.landing_params
-            if early is not None:
-                # the early foot rests on the floor at the load eq. (9) gives it
-                f_early = float(dist.f_l[2] if early == "left" else dist.f_r[2])
-                lp_land = replace(lp_land, rest_n=max(f_early, lp_land.rest_n))
+            # an early support rests on the floor at the load eq. (9) gives it
+            rest_n = None if early is None else float(dist.f_l[2] if early == "left" else dist.f_r[2])
             land = landing_step(
                 st.landing,
                 support,
@@ -597,9 +594,10 @@ class Stabilizer:
                 float(fl_g[2]),
                 float(pr_g[2]),
                 float(pl_g[2]),
-                lp_land,
+                self.landing_params,
                 self.h,
                 rise=rise,
+                rest_n=rest_n,
             )
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
             out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])

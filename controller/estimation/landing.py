@@ -81,6 +81,7 @@ def landing_step(
     params: LandingParams,
     dt: float,
     rise: float | None = None,
+    rest_n: float | None = None,
 ) -> LandingOut:
     """One tick.
 
@@ -92,7 +93,9 @@ def landing_step(
     support foot's, m (see :mod:`controller.estimation.ground_slope`): the
     swing foot's height offset moves from where it lifted off to that ground
     over the first 45 % of the swing. None: it aims at the support foot's
-    ground from lift-off (the ground taken as level).
+    ground from lift-off (the ground taken as level). ``rest_n``: the vertical
+    force (N) an early-landed swing foot is regulated to, when the stabilizer
+    takes it as a support (at least ``params.rest_n``); None: ``params.rest_n``.
     """
     if not params.enabled:
         return LandingOut(0.0, 0.0, 0.0)
@@ -135,7 +138,8 @@ def landing_step(
             st.early += 1
         if f_sw.touched and swing_progress is not None and swing_progress >= 0.5:
             # rest on the floor: eq. (14) on the vertical force, target rest_n
-            f_sw.lift += (fz[sw] - params.rest_n) / params.damping * dt
+            target = params.rest_n if rest_n is None else max(rest_n, params.rest_n)
+            f_sw.lift += (fz[sw] - target) / params.damping * dt
             f_sw.lift = min(max(f_sw.lift, 0.0), params.max_offset_m)
     else:
         target_anchor = 0.5 * (st.r.ground + st.l.ground)

@@ -6,15 +6,13 @@ left in the middle of its first double support."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from contextlib import closing
 
 import numpy as np
 import pytest
+from pushed_walk import pushed_walk
 
-from controller.daemon import Core
-from liptrack.config import load_config
 from liptrack.lab.experiments import PHASES, PUSH_DURATION
-from simrobot.emulator import Emulator
 
 pytestmark = pytest.mark.integration
 
@@ -26,39 +24,19 @@ ON = {"com_dist_std": 20.0, "com_imu_std": 2.0}  # the values docs/equations.md 
 def velocity_error(gains: dict[str, float]) -> np.ndarray:
     """The estimate's lateral CoM velocity less the truth's (m/s, ground frame)
     on every tick from the push's start to 50 ms after its end."""
-    cfg = load_config(None)
-    cfg = replace(cfg, sim=replace(cfg.sim, seed=SEED, terrain="flat"))
-    core, emu = Core(cfg), Emulator(cfg.sim)
-    core.reset_count = emu.reset_count
-    if gains:
-        core.set_params(gains)
     at = PHASES["walking-double"][0]
-    start = None
     errs: list[float] = []
-    try:
-        for k in range(4000):
-            s = emu.sensors()
-            core.last_tick = s.tick
-            emu.set_command(core.step(s))
-            core.stab.finish_log()
-            emu.step()
-            truth = emu.truth()
-            assert core.state != "fallen", (k, core.reason)
-            if k == 10:
-                core.request_start("walk", None, None, {"steps": 4})
-            if start is None and core.state == "walking":
-                start = k
-                emu.schedule_push(np.array([0.0, IMPULSE / PUSH_DURATION, 0.0]), PUSH_DURATION, (k + 1) * 0.005 + at)
-            if start is not None:
-                t = (k - start) * 0.005
-                if at <= t <= at + PUSH_DURATION + 0.05:
-                    yaw = core.stab.log["ground"][3]
-                    v_true = -math.sin(yaw) * truth.com_vel[0] + math.cos(yaw) * truth.com_vel[1]
-                    errs.append(float(core.stab.log["com_vel"][1]) - v_true)
-                if t > at + 2.0:
-                    break
-    finally:
-        core.executor.shutdown(wait=False)
+    with closing(pushed_walk(SEED, gains, "walking-double", (0.0, IMPULSE / PUSH_DURATION, 0.0))) as ticks:
+        for core, truth, t in ticks:
+            assert core.state != "fallen", core.reason
+            if t is None:
+                continue
+            if at <= t <= at + PUSH_DURATION + 0.05:
+                yaw = core.stab.log["ground"][3]
+                v_true = -math.sin(yaw) * truth.com_vel[0] + math.cos(yaw) * truth.com_vel[1]
+                errs.append(float(core.stab.log["com_vel"][1]) - v_true)
+            if t > at + 2.0:
+                break
     assert len(errs) > 25, "the push was not reached"
     return np.array(errs)
 

@@ -6,16 +6,13 @@ the walk that otherwise falls sideways a second later (docs/equations.md)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from contextlib import closing
 
-import numpy as np
 import pytest
+from pushed_walk import pushed_walk
 
-from controller.daemon import Core
-from liptrack.config import load_config
-from liptrack.lab.experiments import PHASES, PUSH_DURATION
+from liptrack.lab.experiments import PUSH_DURATION
 from liptrack.lab.run import _fallen
-from simrobot.emulator import Emulator
 
 pytestmark = pytest.mark.integration
 
@@ -25,32 +22,12 @@ IMPULSE = 13.5  # N s forward (the bisection without the option: 12.5 survived, 
 
 def pushed_walk_falls(gains: dict[str, float]) -> bool:
     """Whether the pushed 4-step walk falls (truth: pelvis tilt or height)."""
-    cfg = load_config(None)
-    cfg = replace(cfg, sim=replace(cfg.sim, seed=SEED, terrain="flat"))
-    core, emu = Core(cfg), Emulator(cfg.sim)
-    core.reset_count = emu.reset_count
-    if gains:
-        core.set_params(gains)
-    at = PHASES["walking-early"][0]
-    start = None
-    try:
-        for k in range(3000):
-            s = emu.sensors()
-            core.last_tick = s.tick
-            emu.set_command(core.step(s))
-            emu.step()
-            t = emu.truth()
-            if _fallen((t.tick, t.base_pos, t.base_quat)):
+    with closing(pushed_walk(SEED, gains, "walking-early", (IMPULSE / PUSH_DURATION, 0.0, 0.0), 3000)) as ticks:
+        for _core, truth, t in ticks:
+            if _fallen((truth.tick, truth.base_pos, truth.base_quat)):
                 return True
-            if k == 10:
-                core.request_start("walk", None, None, {"steps": 4})
-            if start is None and core.state == "walking":
-                start = k
-                emu.schedule_push(np.array([IMPULSE / PUSH_DURATION, 0.0, 0.0]), PUSH_DURATION, (k + 1) * 0.005 + at)
-            if start is not None and (k - start) * 0.005 > 6.5:
+            if t is not None and t > 6.5:
                 return False
-    finally:
-        core.executor.shutdown(wait=False)
     raise AssertionError("the walk did not run to its end")
 
 
