@@ -94,12 +94,14 @@ class Gains:
     com_imu_std: float = 0.0
     """Noise the CoM estimator gives the pelvis accelerometer, read as the
     CoM's acceleration, m/s^2; 0: not used. Only with ``com_dist_std > 0``."""
-    early_support_n: float = 0.0
+    early_support_n: float = 200.0
     """A swing foot that comes down early (in the second half of its swing)
     and carries more than this vertical force joins the support polygon until
     the pattern's double support: p^d* may use it, eq. (9) loads it, and the
     landing adaptation rests it at that load, N; 0: off (liptrack's addition,
-    docs/equations.md, "The CoM estimate under a push")."""
+    docs/equations.md, "The CoM estimate under a push"). On by default since
+    2026-12-21 (night): chosen on push tuning seeds 200-201 and the flat walk
+    on 200-205; 60 and 100 N cost the flat walk tracking."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3

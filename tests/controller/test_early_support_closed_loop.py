@@ -17,7 +17,7 @@ from liptrack.lab.run import _fallen
 pytestmark = pytest.mark.integration
 
 SEED = 201  # a push tuning seed
-IMPULSE = 13.5  # N s forward (the bisection without the option: 12.5 survived, 13.1 fell)
+IMPULSE = 13.5  # N s forward (the bisection with the option off: 12.5 survived, 13.1 fell)
 
 
 def pushed_walk_falls(gains: dict[str, float]) -> bool:
@@ -32,5 +32,5 @@ def pushed_walk_falls(gains: dict[str, float]) -> bool:
 
 
 def test_an_early_foot_taken_as_support_catches_a_forward_push():
-    assert pushed_walk_falls({}), "the default should fall to this push (the premise)"
+    assert pushed_walk_falls({"early_support_n": 0.0}), "without it this push should fell the walk (the premise)"
     assert not pushed_walk_falls({"early_support_n": 200.0})
