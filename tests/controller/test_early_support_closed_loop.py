@@ -32,5 +32,5 @@ def pushed_walk_falls(gains: dict[str, float]) -> bool:
 
 
 def test_an_early_foot_taken_as_support_catches_a_forward_push():
-    assert pushed_walk_falls({"early_support_n": 0.0}), "without it this push should fell the walk (the premise)"
+    assert pushed_walk_falls({"early_support_n": 0.0}), "off, this push should fell the walk (the premise)"
     assert not pushed_walk_falls({"early_support_n": 200.0})
