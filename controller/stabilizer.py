@@ -211,6 +211,13 @@ class Stabilizer:
                 imu_std=gains.com_imu_std,
             )
         )
+        self.com_est_single = (
+            ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
+            if self.com_est.n == 3 and gains.com_imu_phase == "double"
+            else self.com_est
+        )
+        """The CoM filter of single support: the two-state one where the third
+        state and the accelerometer act in double support only (com_imu_phase)."""
         self._notch: tuple[tuple[float, float, float], NotchCoeffs] | None = None
 
     def _notched(self, t_r: np.ndarray, t_l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -399,7 +406,11 @@ class Stabilizer:
         if st.com is None:
             st.com = ComEstimator.init(com_g)
         acc_g = None
-        if self.com_est.use_imu:
+        est = self.com_est if support == "double" else self.com_est_single
+        if est is not self.com_est and (st.com[2, 0] != 0.0 or st.com[2, 1] != 0.0):
+            st.com = st.com.copy()
+            st.com[2] = 0.0  # single support: the two-state filter, d dropped
+        if est.use_imu:
             # the pelvis' horizontal acceleration in the ground frame: its
             # specific force turned into the world and into the ground frame,
             # whose z is vertical, so gravity has no part in x and y
@@ -409,7 +420,7 @@ class Stabilizer:
                 float(Rg[0, 0] * a_w[0] + Rg[0, 1] * a_w[1] + Rg[0, 2] * a_w[2]),
                 float(Rg[1, 0] * a_w[0] + Rg[1, 1] * a_w[1] + Rg[1, 2] * a_w[2]),
             )
-        st.com = self.com_est.step(st.com, com_g[:2], zmp, self.h_ticks, acc_g)
+        st.com = est.step(st.com, com_g[:2], zmp, self.h_ticks, acc_g)
         st.last_zmp = zmp if zmp is not None else st.com[0].copy()
         c, cd = st.com[0], st.com[1]
         p_meas = st.last_zmp

@@ -88,12 +88,18 @@ class Gains:
     """Random-walk rate of the CoM estimator's third state, the acceleration
     the pendulum does not explain (a push), m/s^2 per sqrt(s); 0: off, the
     two-state filter (liptrack's addition, controller/estimation/com_estimator.py).
-    Off by default: 20 with ``com_imu_std`` 2 (chosen on push seeds 200-201)
-    takes more of the double support's pushes to the side and less of those
-    late in single support backward, the same in all (docs/equations.md)."""
+    Off by default: 20 with ``com_imu_std`` 2 (chosen on push seeds 200-201),
+    in double support only (``com_imu_phase``), takes more of the pushes
+    while walking on tuning and report seeds (docs/equations.md)."""
     com_imu_std: float = 0.0
     """Noise the CoM estimator gives the pelvis accelerometer, read as the
     CoM's acceleration, m/s^2; 0: not used. Only with ``com_dist_std > 0``."""
+    com_imu_phase: str = "double"
+    """Where that third state and the accelerometer act: "double", in the
+    pattern's double support only (in single support the two-state filter,
+    d dropped: the swing leg moves the pelvis against the CoM, and a support
+    foot rocking on an edge makes a quicker estimate cost late pushes);
+    "all": always (docs/equations.md, "The CoM estimate under a push")."""
     early_support_n: float = 200.0
     """A swing foot that comes down early (in the second half of its swing)
     and carries more than this vertical force joins the support polygon until
@@ -233,6 +239,11 @@ SPECS: dict[str, Spec] = {
     ),
     "com_imu_std": Spec(
         "float", 0.0, 100.0, "m/s^2", "CoM estimator: accelerometer noise (0: not used; needs com_dist_std > 0)"
+    ),
+    "com_imu_phase": Spec(
+        "choice",
+        doc="CoM estimator: third state and accelerometer in double support only, or always",
+        choices=("double", "all"),
     ),
     "early_support_n": Spec(
         "float", 0.0, 2000.0, "N", "an early-landed swing foot carrying this joins the support (0: off)"

@@ -17,7 +17,7 @@ from simrobot.emulator import Emulator
 
 
 def pushed_walk(
-    seed: int, gains: dict[str, float], condition: str, force_n: tuple[float, float, float], max_ticks: int = 4000
+    seed: int, gains: dict[str, float | str], condition: str, force_n: tuple[float, float, float], max_ticks: int = 4000
 ) -> Iterator[tuple[Core, Truth, float | None]]:
     """Yields (core, truth, t) after every tick: ``t`` the time since the walk
     began (s; None before). The start is requested at tick 10; the push of
