@@ -406,10 +406,8 @@ class Stabilizer:
         if st.com is None:
             st.com = ComEstimator.init(com_g)
         acc_g = None
+        # (the two-state filter's step returns d as zero: single support drops it)
         est = self.com_est if support == "double" else self.com_est_single
-        if est is not self.com_est and (st.com[2, 0] != 0.0 or st.com[2, 1] != 0.0):
-            st.com = st.com.copy()
-            st.com[2] = 0.0  # single support: the two-state filter, d dropped
         if est.use_imu:
             # the pelvis' horizontal acceleration in the ground frame: its
             # specific force turned into the world and into the ground frame,

@@ -5,6 +5,7 @@ the sweep's 4-step walk pushed at the time of one of its phases."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import closing
 from dataclasses import replace
 
 import numpy as np
@@ -12,6 +13,7 @@ import numpy as np
 from controller.daemon import Core
 from liptrack.config import load_config
 from liptrack.lab.experiments import PHASES, PUSH_DURATION, WALK_STEPS
+from liptrack.lab.run import _fallen
 from liptrack.wire import Truth
 from simrobot.emulator import Emulator
 
@@ -49,3 +51,17 @@ def pushed_walk(
             yield core, truth, None if start is None else (k - start) * 0.005
     finally:
         core.executor.shutdown(wait=False)
+
+
+def pushed_walk_falls(
+    seed: int, gains: dict[str, float | str], condition: str, force_n: tuple[float, float, float]
+) -> bool:
+    """Whether that pushed walk falls (truth: pelvis tilt or height) before
+    6.5 s into the walk."""
+    with closing(pushed_walk(seed, gains, condition, force_n, 3000)) as ticks:
+        for _core, truth, t in ticks:
+            if _fallen((truth.tick, truth.base_pos, truth.base_quat)):
+                return True
+            if t is not None and t > 6.5:
+                return False
+    raise AssertionError("the walk did not run to its end")

@@ -9,13 +9,10 @@ two-state filter in single support) walks, as the defaults do
 
 from __future__ import annotations
 
-from contextlib import closing
-
 import pytest
-from pushed_walk import pushed_walk
+from pushed_walk import pushed_walk_falls
 
 from liptrack.lab.experiments import PUSH_DURATION
-from liptrack.lab.run import _fallen
 
 pytestmark = pytest.mark.integration
 
@@ -24,18 +21,12 @@ IMPULSE = 15.0  # N s backward (bisection, seed 200: "all" survived 12.5, "doubl
 OPTION = {"com_dist_std": 20.0, "com_imu_std": 2.0}  # the values docs/equations.md measured
 
 
-def pushed_walk_falls(gains: dict[str, float | str]) -> bool:
+def falls(gains: dict[str, float | str]) -> bool:
     """Whether the pushed 4-step walk falls (truth: pelvis tilt or height)."""
-    with closing(pushed_walk(SEED, gains, "walking-late", (-IMPULSE / PUSH_DURATION, 0.0, 0.0), 3000)) as ticks:
-        for _core, truth, t in ticks:
-            if _fallen((truth.tick, truth.base_pos, truth.base_quat)):
-                return True
-            if t is not None and t > 6.5:
-                return False
-    raise AssertionError("the walk did not run to its end")
+    return pushed_walk_falls(SEED, gains, "walking-late", (-IMPULSE / PUSH_DURATION, 0.0, 0.0))
 
 
 def test_the_accelerometer_in_double_support_only_takes_a_late_backward_push():
-    assert pushed_walk_falls({**OPTION, "com_imu_phase": "all"}), "always on, it should fall (the premise)"
-    assert not pushed_walk_falls({**OPTION, "com_imu_phase": "double"})
-    assert not pushed_walk_falls({}), "the defaults take it too"
+    assert falls({**OPTION, "com_imu_phase": "all"}), "always on, it should fall (the premise)"
+    assert not falls({**OPTION, "com_imu_phase": "double"})
+    assert not falls({}), "the defaults take it too"

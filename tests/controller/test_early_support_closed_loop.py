@@ -6,13 +6,10 @@ the walk that otherwise falls sideways a second later (docs/equations.md)."""
 
 from __future__ import annotations
 
-from contextlib import closing
-
 import pytest
-from pushed_walk import pushed_walk
+from pushed_walk import pushed_walk_falls
 
 from liptrack.lab.experiments import PUSH_DURATION
-from liptrack.lab.run import _fallen
 
 pytestmark = pytest.mark.integration
 
@@ -20,17 +17,11 @@ SEED = 201  # a push tuning seed
 IMPULSE = 13.5  # N s forward (the bisection with the option off: 12.5 survived, 13.1 fell)
 
 
-def pushed_walk_falls(gains: dict[str, float]) -> bool:
+def falls(gains: dict[str, float | str]) -> bool:
     """Whether the pushed 4-step walk falls (truth: pelvis tilt or height)."""
-    with closing(pushed_walk(SEED, gains, "walking-early", (IMPULSE / PUSH_DURATION, 0.0, 0.0), 3000)) as ticks:
-        for _core, truth, t in ticks:
-            if _fallen((truth.tick, truth.base_pos, truth.base_quat)):
-                return True
-            if t is not None and t > 6.5:
-                return False
-    raise AssertionError("the walk did not run to its end")
+    return pushed_walk_falls(SEED, gains, "walking-early", (IMPULSE / PUSH_DURATION, 0.0, 0.0))
 
 
 def test_an_early_foot_taken_as_support_catches_a_forward_push():
-    assert pushed_walk_falls({"early_support_n": 0.0}), "off, this push should fell the walk (the premise)"
-    assert not pushed_walk_falls({"early_support_n": 200.0})
+    assert falls({"early_support_n": 0.0}), "off, this push should fell the walk (the premise)"
+    assert not falls({"early_support_n": 200.0})
