@@ -78,6 +78,7 @@ from controller.posture_force.force_difference import (
     pelvis_roll,
 )
 from controller.posture_force.notch import NotchCoeffs, NotchState, notch_coeffs, notch_step
+from controller.posture_force.vertical_force import VerticalForceParams, vertical_force_step
 from controller.posture_force.zmp_distributor import distribute
 from liptrack.maths.geometry import closest_point, contains, convex_hull_pts, rectangle_pts, signed_distance
 from liptrack.maths.ramps import smoothstep
@@ -116,6 +117,8 @@ class StabilizerState:
     follow_rot: np.ndarray = field(default_factory=lambda: np.eye(3))
     """The support foot's modification that carries it (world frame)."""
     z_ctrl: float = 0.0
+    z_vert: float = 0.0
+    """Pelvis height offset of the vertical force damping, m."""
     q_ik: np.ndarray | None = None
     landing: LandingState = field(default_factory=LandingState)
     slope: GroundSlopeState = field(default_factory=GroundSlopeState)
@@ -202,6 +205,7 @@ class Stabilizer:
             d_edge=gains.foot_d_edge or None,
         )
         self.force_params = ForceDiffParams(d=gains.force_d, t=gains.force_t)
+        self.vert_params = VerticalForceParams(d=gains.vert_d, t=gains.vert_t)
         self.tilt_params = replace(self.tilt_params, window_s=gains.tilt_window_s)
         self.com_est = ComEstimator(
             ComEstimatorParams(
@@ -610,7 +614,12 @@ class Stabilizer:
             )
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
             out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])
-            out.p_b = out.p_b + np.array([0.0, 0.0, land.dz_body])
+            # liptrack's vertical force damping (off by default): the total
+            # vertical force against the weight moves the pelvis height
+            st.z_vert = vertical_force_step(
+                st.z_vert, float(fr_g[2] + fl_g[2]), kin.mass * 9.81, self.vert_params, self.h
+            )
+            out.p_b = out.p_b + np.array([0.0, 0.0, land.dz_body + st.z_vert])
         else:
             dist = None
             tau_refs = None

@@ -108,6 +108,12 @@ class Gains:
     docs/equations.md, "The CoM estimate under a push"). On by default since
     2026-12-21 (night): chosen on push tuning seeds 200-201 and the flat walk
     on 200-205; 60 and 100 N cost the flat walk tracking."""
+    vert_d: float = 0.0
+    """Vertical force damping D_v, N / (m/s): the total vertical foot force's
+    error from the weight moves the commanded pelvis height (liptrack's
+    addition, controller/posture_force/vertical_force.py); 0: off."""
+    vert_t: float = 0.3
+    """Vertical force damping's time constant T_v, s."""
     force_d: float = 30000.0
     """Force difference damping D, N / (m/s) (eq. 18)."""
     force_t: float = 0.3
@@ -248,6 +254,8 @@ SPECS: dict[str, Spec] = {
     "early_support_n": Spec(
         "float", 0.0, 2000.0, "N", "an early-landed swing foot carrying this joins the support (0: off)"
     ),
+    "vert_d": Spec("float", 0.0, 1e7, "N s/m", "vertical force damping D_v: total foot force to pelvis height (0 off)"),
+    "vert_t": Spec("float", 0.01, 100.0, "s", "vertical force damping time constant T_v"),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),
     "com_follow": Spec("float", 0.0, 1.0, "", "share of the CoM deviation the commanded pelvis follows (0: paper)"),
