@@ -84,14 +84,15 @@ class Gains:
     accelerometer, s; 0: off (liptrack's addition,
     controller/estimation/tilt_window.py): the window's mean specific force,
     less the pelvis' change of velocity over it from the encoders, is "up"."""
-    com_dist_std: float = 0.0
+    com_dist_std: float = 20.0
     """Random-walk rate of the CoM estimator's third state, the acceleration
     the pendulum does not explain (a push), m/s^2 per sqrt(s); 0: off, the
     two-state filter (liptrack's addition, controller/estimation/com_estimator.py).
-    Off by default: 20 with ``com_imu_std`` 2 (chosen on push seeds 200-201),
-    in double support only (``com_imu_phase``), takes more of the pushes
-    while walking on tuning and report seeds (docs/equations.md)."""
-    com_imu_std: float = 0.0
+    On by default since 2026-12-22: 20 with ``com_imu_std`` 2 (chosen on push
+    seeds 200-201), in double support only (``com_imu_phase``), takes more of
+    the pushes while walking on tuning and report seeds and walks the same
+    grounds (docs/equations.md, "On by default")."""
+    com_imu_std: float = 2.0
     """Noise the CoM estimator gives the pelvis accelerometer, read as the
     CoM's acceleration, m/s^2; 0: not used. Only with ``com_dist_std > 0``."""
     com_imu_phase: str = "double"
@@ -108,10 +109,12 @@ class Gains:
     docs/equations.md, "The CoM estimate under a push"). On by default since
     2026-12-21 (night): chosen on push tuning seeds 200-201 and the flat walk
     on 200-205; 60 and 100 N cost the flat walk tracking."""
-    vert_d: float = 0.0
+    vert_d: float = 5000.0
     """Vertical force damping D_v, N / (m/s): the total vertical foot force's
     error from the weight moves the commanded pelvis height (liptrack's
-    addition, controller/posture_force/vertical_force.py); 0: off."""
+    addition, controller/posture_force/vertical_force.py); 0: off. 5000
+    (chosen on push tuning seeds 200-201 against 2000; docs/equations.md,
+    "On by default")."""
     vert_t: float = 0.3
     """Vertical force damping's time constant T_v, s."""
     force_d: float = 30000.0

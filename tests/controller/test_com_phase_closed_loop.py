@@ -18,7 +18,8 @@ pytestmark = pytest.mark.integration
 
 SEED = 200  # a push tuning seed
 IMPULSE = 15.0  # N s backward (bisection, seed 200: "all" survived 12.5, "double" 18.1)
-OPTION = {"com_dist_std": 20.0, "com_imu_std": 2.0}  # the values docs/equations.md measured
+OPTION = {"com_dist_std": 20.0, "com_imu_std": 2.0}  # the defaults since 2026-12-22 (docs/equations.md)
+OFF = {"com_dist_std": 0.0, "com_imu_std": 0.0}  # the two-state filter
 
 
 def falls(gains: dict[str, float | str]) -> bool:
@@ -29,4 +30,4 @@ def falls(gains: dict[str, float | str]) -> bool:
 def test_the_accelerometer_in_double_support_only_takes_a_late_backward_push():
     assert falls({**OPTION, "com_imu_phase": "all"}), "always on, it should fall (the premise)"
     assert not falls({**OPTION, "com_imu_phase": "double"})
-    assert not falls({}), "the defaults take it too"
+    assert not falls(OFF), "the two-state filter takes it too"

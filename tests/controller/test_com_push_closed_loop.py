@@ -18,7 +18,8 @@ pytestmark = pytest.mark.integration
 
 SEED = 3  # a tuning seed
 IMPULSE = 6.0  # N s, survived with either filter
-ON = {"com_dist_std": 20.0, "com_imu_std": 2.0}  # the values docs/equations.md measured
+ON = {"com_dist_std": 20.0, "com_imu_std": 2.0}  # the defaults since 2026-12-22 (docs/equations.md)
+OFF = {"com_dist_std": 0.0, "com_imu_std": 0.0}  # the two-state filter
 
 
 def velocity_error(gains: dict[str, float]) -> np.ndarray:
@@ -44,10 +45,10 @@ def velocity_error(gains: dict[str, float]) -> np.ndarray:
 def test_the_accelerometer_keeps_the_velocity_estimate_on_a_push():
     """During the push and 50 ms after it: with the third state and the
     accelerometer the estimate follows the truth's lateral CoM velocity within
-    30 mm/s rms; the two-state filter (the default) lags it by more than twice
-    that (measured: 10.5 and 48.4 mm/s)."""
+    30 mm/s rms; the two-state filter lags it by more than twice
+    that (measured: 10.4 and 48.4 mm/s)."""
     on = velocity_error(ON)
-    off = velocity_error({})
+    off = velocity_error(OFF)
     rms_on, rms_off = (float(np.sqrt(np.mean(e**2))) for e in (on, off))
     assert rms_on < 0.03, rms_on
     assert rms_off > 2.0 * rms_on, (rms_off, rms_on)

@@ -20,6 +20,10 @@ D_FOOT = 75.0
 LOOP = {"com_follow": 1.0, **{f"foot_d_{s}_{a}": D_FOOT for s in "rl" for a in ("roll", "pitch")}}
 """The configuration under test: the feet's damping D and the body following
 its CoM (docs/equations.md)."""
+WITHOUT_LATER_LOOPS = {"vert_d": 0.0, "com_dist_std": 0.0, "com_imu_std": 0.0}
+"""liptrack's additions that also move the realised ZMP, off by default
+before 2026-12-22: the vertical force damping and the CoM estimator's third
+state and accelerometer (docs/equations.md, "On by default")."""
 
 
 def _standing(kin, seed: int = 3, gains: dict | None = None):
@@ -60,11 +64,14 @@ def test_foot_torque_loop_lag_meets_its_design(kin):
     first-order lag T = D / K, K the ankle servo in series with the foot's
     bush: 75 / 1714 = 44 ms. The identified lag (time constant plus dead time)
     is within +-40 % of that. Measured: 13 ms + 20 ms, with a ringing near
-    7 Hz that a first-order lag does not describe (fit rms 5.5 mm)."""
+    7 Hz that a first-order lag does not describe (fit rms 5.5 mm). The feet's
+    loop alone: liptrack's later loops off (with today's defaults the realised
+    ZMP is quicker than the design, 13 ms + 10 ms; with either of the two
+    alone 13 + 15 ms)."""
     from liptrack.lab.experiments import fit_zmp_lag
 
     core, emu, tick = _standing(kin)
-    core.set_params({**LOOP, "law": "step_response", "k_p": -2.67, "k_d": -0.34})
+    core.set_params({**LOOP, **WITHOUT_LATER_LOOPS, "law": "step_response", "k_p": -2.67, "k_d": -0.34})
     pd, p = [], []
     for k in range(300 + int(1.5 / 0.005)):
         if k == 300:
@@ -135,9 +142,11 @@ OLD_LOOP = {
     "foot_notch_hz": 0.0,
     "tilt_window_s": 0.0,
     **{f"foot_d_{s}_{a}": 150.0 for s in "rl" for a in ("roll", "pitch")},
+    **WITHOUT_LATER_LOOPS,
 }
 """The stabilizer as it was when foot_p_double was chosen: eq. (14) with D =
-150 and no notch, the attitude filter without its walking-time window."""
+150 and no notch, the attitude filter without its walking-time window, no
+vertical force damping, the two-state CoM filter."""
 
 
 def _double_support_error(kin, foot_p_double: float, seed: int = 0) -> tuple[float, float]:
@@ -180,7 +189,9 @@ def test_proportional_foot_torque_term_realises_the_double_support_zmp_better(ki
     with the attitude filter's walking-time window as well (today's defaults)
     less still: 38.3 -> 33.7 double, 24.0 -> 26.8 single. Part of the double
     support's error the term took out was the drifting tilt estimate's (on
-    the loop it was chosen on, plus the window: 37.2 -> 33.7 double)."""
+    the loop it was chosen on, plus the window: 37.2 -> 33.7 double). With
+    the vertical force damping and the CoM option on as well (2026-12-22)
+    the term cuts a seventh: 37.5 -> 32.2 double, 22.7 -> 23.7 single."""
     default = Config().controller.gains.foot_p_double
     assert default > 0.0
     off = _double_support_error(kin, 0.0)
