@@ -614,7 +614,7 @@ class Stabilizer:
             )
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
             out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])
-            # liptrack's vertical force damping (off by default): the total
+            # liptrack's vertical force damping (vert_d; 0: off): the total
             # vertical force against the weight moves the pelvis height
             st.z_vert = vertical_force_step(
                 st.z_vert, float(fr_g[2] + fl_g[2]), kin.mass * 9.81, self.vert_params, self.h

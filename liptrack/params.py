@@ -257,7 +257,9 @@ SPECS: dict[str, Spec] = {
     "early_support_n": Spec(
         "float", 0.0, 2000.0, "N", "an early-landed swing foot carrying this joins the support (0: off)"
     ),
-    "vert_d": Spec("float", 0.0, 1e7, "N s/m", "vertical force damping D_v: total foot force to pelvis height (0 off)"),
+    "vert_d": Spec(
+        "float", 0.0, 1e7, "N s/m", "vertical force damping D_v: total foot force to pelvis height (0: off)"
+    ),
     "vert_t": Spec("float", 0.01, 100.0, "s", "vertical force damping time constant T_v"),
     "force_d": Spec("float", 500.0, 1e7, "N s/m", "force difference damping D, eq. (18)"),
     "force_t": Spec("float", 0.01, 100.0, "s", "force difference time constant T, eq. (18)"),

@@ -4,7 +4,7 @@ The paper's force control acts on the difference of the feet's vertical
 forces (eq. 18); their sum is left to the position servos, which hold the
 pelvis at its pattern height. A body that lands hard (a push, an early
 touchdown) then bounces on the stiff legs and soles: the total vertical
-force swings between zero and twice the weight at about 10 Hz. This law
+force swings between zero and twice the weight at 7-10 Hz. This law
 adds a damper in series with the legs, built from eq. (14)'s damping
 controller on the sum:
 
