@@ -216,7 +216,7 @@ class Stabilizer:
             )
         )
         self.com_est_single = (
-            ComEstimator(ComEstimatorParams(z_c=gains.z_c, dt=self.dt))
+            ComEstimator(replace(self.com_est.params, dist_std=0.0, imu_std=0.0))
             if self.com_est.n == 3 and gains.com_imu_phase == "double"
             else self.com_est
         )
@@ -615,10 +615,9 @@ class Stabilizer:
             out.p_r = out.p_r + np.array([0.0, 0.0, land.dz_r])
             out.p_l = out.p_l + np.array([0.0, 0.0, land.dz_l])
             # liptrack's vertical force damping (vert_d; 0: off): the total
-            # vertical force against the weight moves the pelvis height
-            st.z_vert = vertical_force_step(
-                st.z_vert, float(fr_g[2] + fl_g[2]), kin.mass * 9.81, self.vert_params, self.h
-            )
+            # vertical force (fz, measured above) against the weight moves the
+            # pelvis height
+            st.z_vert = vertical_force_step(st.z_vert, fz, w, self.vert_params, self.h)
             out.p_b = out.p_b + np.array([0.0, 0.0, land.dz_body + st.z_vert])
         else:
             dist = None
